@@ -1,0 +1,35 @@
+# Two commands for a newcomer: `make serve` (dashboard) and `make test` (whole test suite).
+# Each creates .venv and installs the pinned dependencies (requirements.lock) on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+PORT ?= 5006
+
+.PHONY: serve test test-unit test-browser venv bench docs clean
+
+$(BIN)/.installed: requirements.lock pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -r requirements.lock
+	$(BIN)/pip install --quiet --no-deps -e .
+	touch $@
+
+venv: $(BIN)/.installed
+
+serve: venv
+	$(BIN)/panel serve app --port $(PORT) --show
+
+# Browser tests run in their own pytest process (Playwright's sync API and asyncio tests don't mix).
+test: venv
+	$(BIN)/python -m pytest -m "not browser" -q
+	$(BIN)/python -m pytest -m browser -q -p no:randomly
+
+bench: venv
+	$(BIN)/python benchmarks/bench_solver.py
+
+docs: venv
+	$(BIN)/python -m wispsim.scenario > docs/scenario.md
+	$(BIN)/python benchmarks/validation_report.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,140 @@
+"""Command line: ``wispsim run | scenario | modes | figures | sweep`` (also ``python -m wispsim``).
+
+User errors (bad scenario, bad option) print one line naming the field and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .presets import PRESETS, preset
+from .scenario import Scenario, ScenarioError
+
+
+class UsageError(Exception):
+    pass
+
+
+def load_scenario(name_or_file: str, sets: list[str] | None = None) -> Scenario:
+    """A preset name or a JSON file, with ``--set key=value`` overrides (value parsed as JSON)."""
+    if name_or_file in PRESETS:
+        scenario = preset(name_or_file)
+    else:
+        path = Path(name_or_file)
+        if not path.is_file():
+            raise UsageError(f"{name_or_file!r} is neither a preset ({', '.join(PRESETS)}) nor a file")
+        scenario = Scenario.from_json(path.read_bytes())
+    overrides = {}
+    for item in sets or []:
+        if "=" not in item:
+            raise UsageError(f"--set {item!r}: expected key=value, e.g. deployment.v_max_m_s=0.2")
+        key, raw = item.split("=", 1)
+        try:
+            overrides[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            overrides[key.strip()] = raw
+    return scenario.with_overrides(overrides) if overrides else scenario
+
+
+def _cmd_run(args) -> int:
+    from .simulate import simulate
+
+    scenario = load_scenario(args.scenario, args.set)
+    result = simulate(scenario)
+    result.to_csv(args.out)
+    if args.summary:
+        Path(args.summary).write_text(result.summary_json() + "\n")
+    s = result.summary
+    print(f"{scenario.data['name']}: peak |x1| {s['peak_tip_x_m']:.4g} m, peak |y1| {s['peak_tip_y_m']:.4g} m, "
+          f"peak M {s['peak_root_moment_Nm']:.4g} N m ({100 * s['root_moment_ratio']:.1f} % of allowable), "
+          f"{len(result.t)} rows -> {args.out} ({s['compute_time_s'] * 1e3:.0f} ms)")
+    for flag in s["flags"]:
+        print(f"warning: {flag}", file=sys.stderr)
+    return 0
+
+
+def _cmd_scenario(args) -> int:
+    print(load_scenario(args.name, args.set).to_json())
+    return 0
+
+
+def _cmd_modes(args) -> int:
+    from .simulate import spinning_frequencies
+
+    scenario = load_scenario(args.scenario, args.set)
+    f = spinning_frequencies(scenario, args.length)
+    w = scenario.spin["omega_rad_s"]
+    print(f"chain at outside length {args.length:g} m: n = {f['n']} links of L = {scenario.chain['link_length_m']:g} m; "
+          f"spin at t = 0: [{w[0]:.6g}, {w[1]:.6g}, {w[2]:.6g}] rad/s" if scenario.spin["kind"] == "constant"
+          else f"chain at outside length {args.length:g} m: n = {f['n']}; spin taken at t = 0")
+    print(f"{'mode':>4}  {'non-rotating rad/s':>18}  {'Hz':>10}  {'with spin rad/s':>16}  {'Hz':>10}")
+    for i, (a, b) in enumerate(zip(f["nonrotating"], f["spinning"]), 1):
+        print(f"{i:>4}  {a:18.6g}  {a / (2 * np.pi):10.4g}  {b:16.6g}  {b / (2 * np.pi):10.4g}")
+    return 0
+
+
+def _cmd_figures(args) -> int:
+    from .figures import write_figures
+
+    for path in write_figures(Path(args.out)):
+        print(path)
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep_cli
+
+    return run_sweep_cli(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="wispsim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="simulate a preset or scenario JSON, write CSV")
+    run.add_argument("scenario", help=f"preset ({', '.join(PRESETS)}) or scenario JSON file")
+    run.add_argument("--out", required=True, help="CSV file: " + ",".join(__import__("wispsim.result").result.CSV_COLUMNS))
+    run.add_argument("--summary", help="JSON file for the summary (peaks, times, ratio, flags)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field by its JSON name, dotted")
+    run.set_defaults(func=_cmd_run)
+    sc = sub.add_parser("scenario", help="print a preset as JSON")
+    sc.add_argument("name")
+    sc.add_argument("--set", action="append", metavar="KEY=VALUE")
+    sc.set_defaults(func=_cmd_scenario)
+    md = sub.add_parser("modes", help="natural frequencies at an outside length, under the spin at t = 0")
+    md.add_argument("scenario")
+    md.add_argument("--length", type=float, required=True, help="outside length, m")
+    md.add_argument("--set", action="append", metavar="KEY=VALUE")
+    md.set_defaults(func=_cmd_modes)
+    fg = sub.add_parser("figures", help="write the paper's figures as standalone HTML")
+    fg.add_argument("--out", required=True, help="output directory")
+    fg.set_defaults(func=_cmd_figures)
+    sw = sub.add_parser("sweep", help="run a sweep spec (docs/sweeps.md)")
+    sw.add_argument("spec")
+    sw.add_argument("--out", required=True, help="results .parquet or .csv (written incrementally)")
+    sw.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    sw.add_argument("--workers", type=int, help="start a LocalCluster with N workers")
+    sw.add_argument("--resume", action="store_true", help="skip scenarios already in --out")
+    sw.set_defaults(func=_cmd_sweep)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        for field, message in exc.errors:
+            print(f"wispsim: error: {field}: {message}", file=sys.stderr)
+        return 2
+    except (UsageError, ValueError, OSError) as exc:
+        print(f"wispsim: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

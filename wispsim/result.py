@@ -1,0 +1,136 @@
+"""Result of a simulation: named arrays, the summary, shapes for the 3D view, CSV/JSON export."""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .scenario import Scenario
+
+CSV_COLUMNS = ("t_s", "length_m", "n_links", "tip_x_m", "tip_y_m", "root_moment_Nm")
+
+# Largest link rotation (rad) up to which linear results are trusted without a flag. Calibrated
+# against the nonlinear chain in docs/nonlinear.md (5 % peak difference); see wispsim.nonlinear.
+LINEAR_VALIDITY_ROTATION_RAD = 0.05
+
+
+@dataclass
+class Result:
+    scenario: Scenario
+    t: np.ndarray  # s
+    length: np.ndarray  # outside length l, m
+    n_links: np.ndarray  # free particles n in the current stage
+    d: np.ndarray  # distance O to P_{n+1}, m
+    tip_x: np.ndarray  # x_1, m (Eq. 28)
+    tip_y: np.ndarray  # y_1, m (Eq. 29)
+    root_moment_1: np.ndarray  # M1, N m (Eq. 31)
+    root_moment_2: np.ndarray  # M2, N m (Eq. 32)
+    q: np.ndarray  # (T, nu) modal coordinates (empty for the nonlinear model)
+    qdot: np.ndarray
+    x_particles: np.ndarray  # (T, n_max) x_1..x_n, NaN beyond n
+    y_particles: np.ndarray
+    omega: np.ndarray  # (T, 3) rad/s
+    switch_times: np.ndarray
+    deployment_duration: float
+    link_length: float
+    exit_offset: float
+    model: str = "linear"
+    method: str = "fast"
+    compute_time_s: float = 0.0
+    notes: list = field(default_factory=list)
+
+    @cached_property
+    def root_moment(self) -> np.ndarray:
+        """M = sqrt(M1^2 + M2^2) (Eq. 30)."""
+        return np.hypot(self.root_moment_1, self.root_moment_2)
+
+    @cached_property
+    def link_rotation(self) -> np.ndarray:
+        """Largest link angle to b3 at each time, rad: max_k atan(|(x_k, y_k) - (x_{k+1}, y_{k+1})| / L)."""
+        x = np.nan_to_num(self.x_particles)
+        y = np.nan_to_num(self.y_particles)
+        dx = x - np.concatenate([x[:, 1:], np.zeros((len(x), 1))], axis=1)
+        dy = y - np.concatenate([y[:, 1:], np.zeros((len(y), 1))], axis=1)
+        return np.arctan(np.hypot(dx, dy).max(axis=1) / self.link_length)
+
+    def shape(self, i: int) -> np.ndarray:
+        """Positions (n+2, 3) of P_1..P_{n+2} in b1 b2 b3 at output i; z from the exact link constraint."""
+        n = int(self.n_links[i])
+        x = np.concatenate([self.x_particles[i, :n], [0.0, 0.0]])
+        y = np.concatenate([self.y_particles[i, :n], [0.0, 0.0]])
+        z = np.empty(n + 2)
+        z[n] = self.d[i]
+        z[n + 1] = self.d[i] - self.link_length
+        for k in range(n - 1, -1, -1):
+            gap = self.link_length**2 - (x[k] - x[k + 1]) ** 2 - (y[k] - y[k + 1]) ** 2
+            z[k] = z[k + 1] + np.sqrt(max(gap, 0.0))
+        return np.column_stack([x, y, z])
+
+    @cached_property
+    def summary(self) -> dict:
+        allowable = self.scenario.boom["allowable_root_moment_Nm"]
+
+        def peak(a):
+            i = int(np.argmax(np.abs(a)))
+            return float(abs(a[i])), float(self.t[i])
+
+        px, tx = peak(self.tip_x)
+        py, ty = peak(self.tip_y)
+        pm, tm = peak(self.root_moment)
+        pr, trot = peak(self.link_rotation)
+        tip = np.hypot(self.tip_x, self.tip_y)
+        ptip, ttip = peak(tip)
+        flags = []
+        if pm > allowable:
+            flags.append(f"peak root moment {pm:.4g} N m exceeds the allowable {allowable:g} N m at t = {tm:.1f} s")
+        if pr > LINEAR_VALIDITY_ROTATION_RAD:
+            flags.append(f"largest link rotation {pr:.3g} rad at t = {trot:.1f} s is beyond the linear model's "
+                         f"validity ({LINEAR_VALIDITY_ROTATION_RAD} rad): check with model = nonlinear")
+        if len(self.switch_times) and self.model == "linear" and self.method in ("fast", "reference"):
+            near = np.min(np.abs(self.switch_times[:, None] - tm)) if len(self.switch_times) else np.inf
+            if near <= 2 * float(self.scenario.data["output"]["dt_s"]):
+                flags.append("peak root moment occurs at a stage switch, where the re-projection (Eqs. 21-25) "
+                             "makes M jump slightly: a model property, read it with care")
+        return {
+            "peak_tip_x_m": px, "peak_tip_x_time_s": tx,
+            "peak_tip_y_m": py, "peak_tip_y_time_s": ty,
+            "peak_tip_deflection_m": ptip, "peak_tip_deflection_time_s": ttip,
+            "peak_root_moment_Nm": pm, "peak_root_moment_time_s": tm,
+            "allowable_root_moment_Nm": allowable,
+            "root_moment_ratio": pm / allowable,
+            "peak_link_rotation_rad": pr, "peak_link_rotation_time_s": trot,
+            "linear_validity_limit_rad": LINEAR_VALIDITY_ROTATION_RAD,
+            "linear_valid": bool(pr <= LINEAR_VALIDITY_ROTATION_RAD),
+            "deployment_duration_s": self.deployment_duration,
+            "simulated_time_s": float(self.t[-1]),
+            "final_length_m": float(self.length[-1]),
+            "stage_switches": int(len(self.switch_times)),
+            "model": self.model, "method": self.method,
+            "compute_time_s": self.compute_time_s,
+            "flags": flags + list(self.notes),
+        }
+
+    def table(self) -> dict[str, np.ndarray]:
+        return {"t_s": self.t, "length_m": self.length, "n_links": self.n_links, "tip_x_m": self.tip_x,
+                "tip_y_m": self.tip_y, "root_moment_Nm": self.root_moment}
+
+    def to_csv(self, path=None) -> str:
+        """CSV with columns CSV_COLUMNS; floats written with repr precision (round-trips exactly)."""
+        buf = io.StringIO()
+        buf.write(",".join(CSV_COLUMNS) + "\n")
+        cols = self.table()
+        for i in range(len(self.t)):
+            buf.write(",".join(str(int(cols[c][i])) if c == "n_links" else repr(float(cols[c][i]))
+                               for c in CSV_COLUMNS) + "\n")
+        text = buf.getvalue()
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        return text
+
+    def summary_json(self) -> str:
+        return json.dumps(self.summary, indent=2)

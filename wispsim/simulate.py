@@ -1,0 +1,154 @@
+"""``simulate(scenario) -> Result``: stages, switches, outputs (Eqs. 8-32)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .deployment import plan as deployment_plan
+from .equations import modal_acceleration, root_moment, system_matrices
+from .integrate import FAST_MAX_STEP_S, integrate_magnus, integrate_reference, step_nodes
+from .modal import tables
+from .motion import SpinHistory
+from .result import Result
+from .scenario import Scenario
+
+
+class SimulationError(RuntimeError):
+    """A valid scenario whose integration failed (diverged, singular equilibrium)."""
+
+
+def output_times(total: float, dt: float) -> np.ndarray:
+    t = np.arange(0.0, total + 1e-9 * max(total, 1.0), dt)
+    if t[-1] < total - 1e-9 * max(total, 1.0):
+        t = np.append(t, total)
+    return t
+
+
+class Prepared:
+    """Everything about a scenario that does not depend on the integration: plan, inputs, tables."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        chain = scenario.chain
+        self.L = chain["link_length_m"]
+        self.r = chain["exit_offset_m"]
+        self.plan = deployment_plan(scenario.deployment, self.L)
+        self.spin = SpinHistory.from_spin(scenario.spin)
+        EI, EJ = scenario.bending_stiffness
+        self.tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, self.L, chain["modes"], self.plan.n_max)
+        self.zeta = np.asarray(scenario.damping)
+        self.total = self.plan.t_end + scenario.deployment["hold_s"]
+        self.t_out = output_times(self.total, scenario.data["output"]["dt_s"])
+        self.breaks = np.concatenate([self.plan.switch_times, [self.plan.t_end], self.spin.breakpoints])
+
+    def inputs(self, t, n):
+        """omega, omega_dot, d, d_dot, d_ddot at times t in stage(s) n (d = r + l - nL)."""
+        omega, omega_dot = self.spin(t)
+        length, l_dot, l_ddot = self.plan.kinematics(t)
+        return omega, omega_dot, self.r + length - n * self.L, l_dot, l_ddot
+
+    def initial_state(self) -> np.ndarray:
+        nu = self.tb.nu
+        s0 = np.zeros(2 * nu + 1)
+        s0[-1] = 1.0
+        if self.scenario.data["initial_state"] == "steady_spin":
+            # Static equilibrium of Eq. 26 at the spin at t = 0, held steady (omega_dot = d_dot = d_ddot = 0).
+            n0 = np.array([self.plan.n_initial])
+            omega, _, d, _, _ = self.inputs(np.array([0.0]), n0)
+            zero3, zero = np.zeros((1, 3)), np.zeros(1)
+            Kt, _, f = system_matrices(self.tb, n0, omega, zero3, d, zero, zero, self.zeta)
+            try:
+                s0[:nu] = np.linalg.solve(Kt[0], f[0])
+            except np.linalg.LinAlgError:
+                raise SimulationError("no steady-spin equilibrium at t = 0 (the spun chain is singular); "
+                                      "use initial_state = rest_undeformed") from None
+        return s0
+
+
+def simulate(scenario: Scenario | dict, method: str = "fast") -> Result:
+    """Simulate a scenario. ``method``: "fast" (Magnus, default) or "reference" (DOP853, rtol 1e-10).
+
+    The nonlinear model (``scenario.model == "nonlinear"``) is handled by ``wispsim.nonlinear``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = Scenario.from_dict(scenario)
+    start = time.perf_counter()
+    if scenario.data["model"] == "nonlinear":
+        from .nonlinear import simulate_nonlinear
+
+        result = simulate_nonlinear(scenario)
+        result.compute_time_s = time.perf_counter() - start
+        return result
+    prep = Prepared(scenario)
+    tb, plan, t_out = prep.tb, prep.plan, prep.t_out
+    s0 = prep.initial_state()
+    if method == "fast":
+        nodes = step_nodes(t_out, prep.breaks, FAST_MAX_STEP_S)
+        stage = plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
+        switch_after = np.append(np.diff(stage), 0)
+        states = integrate_magnus(tb, stage, prep.inputs, prep.zeta, s0, nodes, switch_after)
+        states = states[np.searchsorted(nodes, t_out)]
+    elif method == "reference":
+        edges = np.concatenate([[0.0], plan.switch_times, [prep.total]])
+        step = 1 if plan.operation == "extrude" else -1
+        segments = [(edges[i], edges[i + 1], plan.n_initial + step * i, step if i < len(edges) - 2 else 0)
+                    for i in range(len(edges) - 1)]
+        states = integrate_reference(tb, segments, prep.inputs, prep.zeta, s0, t_out)
+    else:
+        raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
+    nu = tb.nu
+    q, qd = states[:, :nu], states[:, nu : 2 * nu]
+    result = outputs(prep, t_out, q, qd, method)
+    result.compute_time_s = time.perf_counter() - start
+    return result
+
+
+def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
+    """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment)."""
+    tb = prep.tb
+    n = prep.plan.stage(t_out)
+    inputs = prep.inputs(t_out, n)
+    omega, omega_dot, d, d_dot, d_ddot = inputs
+    qdd = modal_acceleration(tb, n, *inputs, prep.zeta, q, qd)
+    M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
+    x = np.einsum("tkj,tj->tk", tb.A[n - 1], q)
+    y = np.einsum("tkj,tj->tk", tb.B[n - 1], q)
+    beyond = np.arange(tb.n_max)[None, :] >= n[:, None]
+    x[beyond] = np.nan
+    y[beyond] = np.nan
+    length = prep.plan.kinematics(t_out)[0]
+    return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[:, 0], tip_y=y[:, 0],
+                  root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd, x_particles=x, y_particles=y, omega=omega,
+                  switch_times=prep.plan.switch_times, deployment_duration=prep.plan.t_end,
+                  link_length=prep.L, exit_offset=prep.r, model="linear", method=method)
+
+
+def spinning_frequencies(scenario: Scenario, length: float) -> dict:
+    """Natural frequencies of the chain at outside length ``length`` under the spin at t = 0.
+
+    All 2n modes of the chain, with the gyroscopic (G, Eq. 18) and centrifugal (K, Eq. 19) terms of
+    Eq. 26 at fixed length (d_dot = d_ddot = 0), no damping: the imaginary parts of the eigenvalues
+    of [[0, I], [-(K + Omega^2), -G]]. Returns {"n", "nonrotating", "spinning"} in rad/s.
+    """
+    L = scenario.chain["link_length_m"]
+    if not (np.isfinite(length) and L <= length <= 2000.0):
+        raise ValueError(f"--length: value {length!r} m is out of range (allowed {L:g} m <= length <= 2000 m)")
+    n = max(1, int(np.ceil(length / L - 1e-9)) - 1)
+    EI, EJ = scenario.bending_stiffness
+    tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, L, 2 * n, n)
+    omega, omega_dot = SpinHistory.from_spin(scenario.spin)(np.array([0.0]))
+    d = np.array([scenario.chain["exit_offset_m"] + length - n * L])
+    nn, zero = np.array([n]), np.zeros(1)
+    Kt, G, _ = system_matrices(tb, nn, omega, omega_dot, d, zero, zero, np.zeros(2 * n))
+    nu = 2 * n
+    A = np.zeros((2 * nu, 2 * nu))
+    A[:nu, nu:] = np.eye(nu)
+    A[nu:, :nu] = -Kt[0]
+    A[nu:, nu:] = -G[0]
+    lam = np.linalg.eigvals(A)
+    spinning = np.sort(np.abs(lam.imag[lam.imag > 1e-12]))
+    if spinning.size < nu:  # a mode driven unstable (real eigenvalues): report it as 0
+        spinning = np.concatenate([np.zeros(nu - spinning.size), spinning])
+    return {"n": n, "nonrotating": np.sort(tb.omega[n - 1]), "spinning": spinning}
