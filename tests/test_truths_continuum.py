@@ -26,8 +26,11 @@ except ImportError:  # tests is a package
 # closed forms
 # ---------------------------------------------------------------------------------------------
 def test_beta_l_roots_are_roots():
-    for bl in cm.BETA_L:
-        assert abs(math.cos(bl) * math.cosh(bl) + 1.0) < 1e-8
+    for k, bl in enumerate(cm.BETA_L):
+        guess = (k + 0.5) * math.pi
+        root = brentq(lambda x: math.cos(x) * math.cosh(x) + 1.0, guess - 0.5, guess + 0.5,
+                      xtol=1e-14)
+        assert bl == pytest.approx(root, rel=1e-9)
 
 
 @pytest.mark.parametrize("EI,rho,length", [(1.0, 1.0, 1.0), (cm.wisp_EI(), cm.WISP_RHO, 150.0)])
@@ -123,7 +126,9 @@ def test_rotating_dimensional_scaling():
 def test_lag_squared_is_flap_squared_minus_spin_squared(hub):
     for spin in (0.3, 1.0, 2.5):
         flap, lag = cm.rotating_frequencies(1.0, 1.0, 1.0, spin, 4, hub_radius=hub)
-        np.testing.assert_allclose(lag**2, flap**2 - spin**2, rtol=1e-9)
+        # exact in exact arithmetic (same eigenvectors); roundoff of the ill-conditioned FE
+        # pencil is ~1e-9 relative
+        np.testing.assert_allclose(lag**2, flap**2 - spin**2, rtol=1e-7)
 
 
 def test_zero_spin_limit_and_monotone_stiffening():

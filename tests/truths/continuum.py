@@ -231,10 +231,36 @@ def assemble(EI: float, rho: float, length: float, n_elements: int, hub_radius: 
     }
 
 
-def _normal_modes(K, M):
-    """Generalised symmetric eigenproblem; returns (w^2 ascending, mass-normalised Phi) with each
-    mode's sign fixed so that its tip deflection (second-to-last DOF) is >= 0."""
-    lam, phi = eigh(K, M)
+def _lowest_eigs(K, M, count=None, vectors=False):
+    """Lowest ``count`` eigenpairs of K phi = lam M phi (K, M symmetric, M > 0).
+
+    FE stiffness matrices are badly conditioned (lam_max/lam_min ~ 1e9 for 60 elements), and a
+    direct eigh(K, M) gives the lowest eigenvalues only to ~eps*lam_max/lam_min ~ 1e-8.  When K
+    is positive definite the inverse pencil M v = mu K v (mu = 1/lam) is solved instead; its
+    largest mu, i.e. the lowest lam, are then accurate to ~eps relative.  Mass-normalised
+    vectors: v^T K v = 1 gives v^T M v = mu, so phi = v / sqrt(mu).
+    """
+    n = K.shape[0]
+    count = n if count is None else min(int(count), n)
+    try:
+        np.linalg.cholesky(K)
+        pos_def = True
+    except np.linalg.LinAlgError:
+        pos_def = False
+    if pos_def:
+        mu, v = eigh(M, K, subset_by_index=[n - count, n - 1])
+        mu, v = mu[::-1], v[:, ::-1]
+        lam = 1.0 / mu
+        phi = v / np.sqrt(mu)
+    else:
+        lam, phi = eigh(K, M, subset_by_index=[0, count - 1])
+    return (lam, phi) if vectors else lam
+
+
+def _normal_modes(K, M, count=None):
+    """Lowest modes (w^2 ascending, mass-normalised Phi), each mode's sign fixed so that its tip
+    deflection (second-to-last DOF) is >= 0."""
+    lam, phi = _lowest_eigs(K, M, count, vectors=True)
     sgn = np.where(phi[-2, :] < 0, -1.0, 1.0)
     return lam, phi * sgn
 
@@ -249,8 +275,7 @@ def cantilever_frequencies(EI: float, rho: float, length: float, count: int,
     Closed form for comparison: w_i = (beta_i l)^2 sqrt(EI/(rho l^4)), beta_i l = 1.87510, ...
     """
     mats = assemble(EI, rho, length, n_elements)
-    lam = eigh(mats["K"], mats["M"], eigvals_only=True)
-    return np.sqrt(lam[:count])
+    return np.sqrt(_lowest_eigs(mats["K"], mats["M"], count))
 
 
 def rotating_frequencies(EI: float, rho: float, length: float, spin: float, count: int,
@@ -265,8 +290,8 @@ def rotating_frequencies(EI: float, rho: float, length: float, spin: float, coun
     mats = assemble(EI, rho, length, n_elements, hub_radius)
     om2 = float(spin) ** 2
     kf = mats["K"] + om2 * mats["KG1"]
-    lam_f = eigh(kf, mats["M"], eigvals_only=True)[:count]
-    lam_l = eigh(kf - om2 * mats["M"], mats["M"], eigvals_only=True)[:count]
+    lam_f = _lowest_eigs(kf, mats["M"], count)
+    lam_l = _lowest_eigs(kf - om2 * mats["M"], mats["M"], count)
     flap = np.sqrt(lam_f)
     lag = np.sign(lam_l) * np.sqrt(np.abs(lam_l))
     return flap, lag
@@ -336,10 +361,8 @@ def spinup_response(EI: float, rho: float, length: float,
     """
     t_eval = np.asarray(t_eval, dtype=float)
     mats = assemble(EI, rho, length, n_elements, hub_radius)
-    lam, phi = _normal_modes(mats["K"], mats["M"])
-    m = phi.shape[1] if n_modes is None else int(n_modes)
-    phi = phi[:, :m]
-    lam = lam[:m]
+    lam, phi = _normal_modes(mats["K"], mats["M"], n_modes)
+    m = phi.shape[1]
     wn = np.sqrt(lam)
     if modes_damped == "all":
         zetas = np.full(m, zeta)
