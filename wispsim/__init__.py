@@ -3,7 +3,8 @@
 from .presets import PRESETS, preset
 from .result import Result
 from .scenario import Scenario, ScenarioError
-from .simulate import SimulationError, simulate
+from .simulate import SimulationError, concat_results, simulate, simulate_batch, simulate_stream
 
-__all__ = ["simulate", "preset", "PRESETS", "Scenario", "ScenarioError", "SimulationError", "Result"]
+__all__ = ["simulate", "preset", "PRESETS", "Scenario", "ScenarioError", "SimulationError", "Result",
+           "simulate_stream", "simulate_batch", "concat_results"]
 __version__ = "0.1.0"

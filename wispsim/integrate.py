@@ -95,25 +95,40 @@ def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step: float) -> np.nda
     return np.unique(np.concatenate([nodes, *extra]))
 
 
-def integrate_magnus(tb, plan_stage, inputs, zeta, s0, nodes, switch_after):
-    """Fast path. ``plan_stage``: stage n of each step; ``switch_after[i]``: 0, +1 or -1 switch at node i+1.
+def step_exponentials(A1, A2, h, chunk=1024):
+    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps.
 
-    Returns the states at every node (len(nodes), 2 nu + 1), states at switch nodes taken after the switch.
+    Worked in chunks that stay in cache (large stacks of small matrices are memory-bound).
     """
-    h = np.diff(nodes)
-    n = plan_stage
-    A1 = augmented_matrices(tb, n, nodes[:-1] + GAUSS[0] * h, inputs, zeta)
-    A2 = augmented_matrices(tb, n, nodes[:-1] + GAUSS[1] * h, inputs, zeta)
-    hh = h[:, None, None]
-    Om = 0.5 * hh * (A1 + A2) + (math.sqrt(3) / 12) * hh**2 * (A2 @ A1 - A1 @ A2)
-    E = expm_batch(Om)
+    out = np.empty_like(A1)
+    for a in range(0, len(h), chunk):
+        b = min(a + chunk, len(h))
+        X, Y, hh = A1[a:b], A2[a:b], h[a:b, None, None]
+        out[a:b] = expm_batch(0.5 * hh * (X + Y) + (math.sqrt(3) / 12) * hh**2 * (Y @ X - X @ Y))
+    return out
+
+
+def apply_switches(tb, E, stage, switch_after):
+    """Compose the re-projection (Eqs. 21-25) into the propagator of each step that ends at a switch."""
     nu = tb.nu
     for i in np.nonzero(switch_after)[0]:
-        P = tb.up[n[i] - 1] if switch_after[i] > 0 else tb.down[n[i] - 1]
+        P = tb.up[stage[i] - 1] if switch_after[i] > 0 else tb.down[stage[i] - 1]
         S = np.eye(2 * nu + 1)
         S[:nu, :nu] = P
         S[nu : 2 * nu, nu : 2 * nu] = P
         E[i] = S @ E[i]
+    return E
+
+
+def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
+    """Fast path. ``stage``: n of each step; ``switch_after[i]``: 0, +1 or -1 switch at node i+1.
+
+    Returns the states at every node (len(nodes), 2 nu + 1), states at switch nodes taken after the switch.
+    """
+    h = np.diff(nodes)
+    A1 = augmented_matrices(tb, stage, nodes[:-1] + GAUSS[0] * h, inputs, zeta)
+    A2 = augmented_matrices(tb, stage, nodes[:-1] + GAUSS[1] * h, inputs, zeta)
+    E = apply_switches(tb, step_exponentials(A1, A2, h), stage, switch_after)
     s = s0
     trajectory = [s0]
     for Ei in list(E):
@@ -122,7 +137,7 @@ def integrate_magnus(tb, plan_stage, inputs, zeta, s0, nodes, switch_after):
     states = np.array(trajectory)
     if not np.all(np.isfinite(states)):
         bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-        raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s (stage n = {n[max(bad - 1, 0)]})")
+        raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s (stage n = {stage[max(bad - 1, 0)]})")
     return states
 
 

@@ -67,42 +67,111 @@ class Prepared:
         return s0
 
 
+def _validated(scenario) -> Scenario:
+    return scenario if isinstance(scenario, Scenario) else Scenario.from_dict(scenario)
+
+
 def simulate(scenario: Scenario | dict, method: str = "fast") -> Result:
     """Simulate a scenario. ``method``: "fast" (Magnus, default) or "reference" (DOP853, rtol 1e-10).
 
     The nonlinear model (``scenario.model == "nonlinear"``) is handled by ``wispsim.nonlinear``.
     """
-    if not isinstance(scenario, Scenario):
-        scenario = Scenario.from_dict(scenario)
+    scenario = _validated(scenario)
     start = time.perf_counter()
     if scenario.data["model"] == "nonlinear":
         from .nonlinear import simulate_nonlinear
 
         result = simulate_nonlinear(scenario)
-        result.compute_time_s = time.perf_counter() - start
-        return result
-    prep = Prepared(scenario)
-    tb, plan, t_out = prep.tb, prep.plan, prep.t_out
-    s0 = prep.initial_state()
-    if method == "fast":
-        nodes = step_nodes(t_out, prep.breaks, FAST_MAX_STEP_S)
-        stage = plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
-        switch_after = np.append(np.diff(stage), 0)
-        states = integrate_magnus(tb, stage, prep.inputs, prep.zeta, s0, nodes, switch_after)
-        states = states[np.searchsorted(nodes, t_out)]
+    elif method == "fast":
+        (_, result), = _fast_windows(Prepared(scenario), None)
     elif method == "reference":
-        edges = np.concatenate([[0.0], plan.switch_times, [prep.total]])
-        step = 1 if plan.operation == "extrude" else -1
-        segments = [(edges[i], edges[i + 1], plan.n_initial + step * i, step if i < len(edges) - 2 else 0)
-                    for i in range(len(edges) - 1)]
-        states = integrate_reference(tb, segments, prep.inputs, prep.zeta, s0, t_out)
+        result = _reference(Prepared(scenario))
     else:
         raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
-    nu = tb.nu
-    q, qd = states[:, :nu], states[:, nu : 2 * nu]
-    result = outputs(prep, t_out, q, qd, method)
     result.compute_time_s = time.perf_counter() - start
     return result
+
+
+def simulate_stream(scenario: Scenario | dict, chunk_points: int = 300):
+    """Progressive fast-path simulation: yields (progress 0..1, Result for the next window of output times).
+
+    Windows do not overlap; ``concat_results`` of all parts equals ``simulate(scenario)``.
+    """
+    scenario = _validated(scenario)
+    if scenario.data["model"] == "nonlinear":
+        yield 1.0, simulate(scenario)
+        return
+    start = time.perf_counter()
+    for progress, part in _fast_windows(Prepared(scenario), chunk_points):
+        part.compute_time_s = time.perf_counter() - start
+        yield progress, part
+
+
+def _step_plan(prep: Prepared):
+    nodes = step_nodes(prep.t_out, prep.breaks, FAST_MAX_STEP_S)
+    stage = prep.plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
+    switch_after = np.append(np.diff(stage), 0)
+    return nodes, stage, switch_after
+
+
+def _fast_windows(prep: Prepared, chunk_points: int | None):
+    nodes, stage, switch_after = _step_plan(prep)
+    t_out = prep.t_out
+    at = np.searchsorted(nodes, t_out)
+    nu = prep.tb.nu
+    s = prep.initial_state()
+    bounds = [0, len(t_out) - 1] if chunk_points is None else \
+        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
+    first = True
+    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
+        i0, i1 = at[a], at[b]
+        states = integrate_magnus(prep.tb, stage[i0:i1], prep.inputs, prep.zeta, s, nodes[i0 : i1 + 1],
+                                  switch_after[i0:i1])
+        s = states[-1]
+        rows = at[a + (0 if first else 1) : b + 1] - i0
+        times = t_out[a + (0 if first else 1) : b + 1]
+        first = False
+        yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
+
+
+def _reference(prep: Prepared) -> Result:
+    plan = prep.plan
+    edges = np.concatenate([[0.0], plan.switch_times, [prep.total]])
+    step = 1 if plan.operation == "extrude" else -1
+    segments = [(edges[i], edges[i + 1], plan.n_initial + step * i, step if i < len(edges) - 2 else 0)
+                for i in range(len(edges) - 1)]
+    states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out)
+    nu = prep.tb.nu
+    return outputs(prep, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
+
+
+def simulate_batch(scenarios) -> list:
+    """Simulate many scenarios (for sweeps): a Result per scenario, or the exception it raised.
+
+    Each run is already batched over its time steps (all step exponentials in one vectorised call);
+    stacking several runs into one batch was measured slower (memory-bound), so runs go one by one
+    and a failure is recorded in place while the others go on.
+    """
+    results: list = []
+    for sc in scenarios:
+        try:
+            results.append(simulate(sc))
+        except Exception as exc:  # recorded per scenario: a sweep goes on
+            results.append(exc)
+    return results
+
+
+def concat_results(parts: list[Result]) -> Result:
+    """Join consecutive windows from ``simulate_stream`` into one Result."""
+    first = parts[0]
+    if len(parts) == 1:
+        return first
+    joined = {name: np.concatenate([getattr(p, name) for p in parts]) for name in
+              ("t", "length", "n_links", "d", "tip_x", "tip_y", "root_moment_1", "root_moment_2", "q", "qdot",
+               "x_particles", "y_particles", "omega")}
+    return Result(scenario=first.scenario, switch_times=first.switch_times, deployment_duration=first.deployment_duration,
+                  link_length=first.link_length, exit_offset=first.exit_offset, model=first.model,
+                  method=first.method, compute_time_s=parts[-1].compute_time_s, **joined)
 
 
 def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
