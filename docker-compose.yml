@@ -1,0 +1,58 @@
+# wispsim for a team: the dashboard, and (profile "sweeps") a Dask scheduler and workers from the
+# same image. docs/docker.md explains every setting.
+#   docker compose up -d --build
+#   WISPSIM_DASK_SCHEDULER=tcp://dask-scheduler:8786 docker compose --profile sweeps up -d --build
+name: wispsim
+
+x-image: &image
+  image: wispsim:latest
+  build: .              # every service names the same build, so whichever starts first builds it
+  init: true            # tini as PID 1: forwards SIGTERM, reaps children
+  restart: unless-stopped
+
+services:
+  dashboard:
+    <<: *image
+    ports:
+      - "${WISPSIM_HOST_PORT:-5006}:5006"
+    environment:
+      # The host:port users type in the browser. Never "*".
+      WISPSIM_ALLOW_WEBSOCKET_ORIGIN: "${WISPSIM_ALLOW_WEBSOCKET_ORIGIN:-localhost:5006}"
+      WISPSIM_NUM_THREADS: "${WISPSIM_NUM_THREADS:-4}"
+      WISPSIM_CHECK_UNUSED_SESSIONS_MS: "${WISPSIM_CHECK_UNUSED_SESSIONS_MS:-5000}"
+      WISPSIM_UNUSED_SESSION_LIFETIME_MS: "${WISPSIM_UNUSED_SESSION_LIFETIME_MS:-15000}"
+      WISPSIM_LIBRARY: /data/wispsim-library.sqlite3
+      # Empty: sweeps run in the dashboard's own process. Set to tcp://dask-scheduler:8786 with --profile sweeps.
+      WISPSIM_DASK_SCHEDULER: "${WISPSIM_DASK_SCHEDULER:-}"
+    volumes:
+      - wispsim-library:/data
+
+  dask-scheduler:
+    <<: *image
+    profiles: ["sweeps"]
+    command: ["dask", "scheduler", "--port", "8786", "--dashboard-address", ":8787"]
+    expose: ["8786", "8787"]
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8787/health', timeout=8)"]
+      interval: 30s
+      timeout: 10s
+      start_period: 30s
+      retries: 3
+
+  dask-worker:
+    <<: *image
+    profiles: ["sweeps"]
+    command: ["dask", "worker", "tcp://dask-scheduler:8786", "--nworkers", "1", "--nthreads", "1",
+              "--memory-limit", "4GiB", "--local-directory", "/tmp/dask-worker"]
+    environment:
+      WISPSIM_CACHE: /tmp/wispsim-cache
+    depends_on:
+      dask-scheduler:
+        condition: service_healthy
+    deploy:
+      replicas: 2
+    healthcheck:
+      disable: true     # the image's check is the dashboard's; the scheduler watches its workers
+
+volumes:
+  wispsim-library:
