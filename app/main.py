@@ -1,21 +1,368 @@
-"""wispsim dashboard (minimal first version): Fig. 1 computed on page open."""
+"""wispsim dashboard: `panel serve app`.
+
+Everything is built inside ``create_app()``, which Panel runs once per browser session, so every
+session has its own state, plots and callbacks. The app holds no physics: ``state.AppState``
+builds scenarios with the core's validator and runs ``wispsim``; this file lays out the widgets,
+plots, 3D view, files, URL and library around it.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import pathlib
+import sys
+import urllib.parse
+
 import panel as pn
-from bokeh.models import ColumnDataSource
-from bokeh.plotting import figure
 
-import wispsim
+HERE = pathlib.Path(__file__).resolve().parent
+if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported by a test)
+    sys.path.insert(0, str(HERE))
 
-pn.extension()
+import wispsim  # noqa: E402
+from beam3d import Beam3D  # noqa: E402
+from library import LibraryView  # noqa: E402
+from library_store import LibraryStore  # noqa: E402
+from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
+from views import TracePlots, summary_html  # noqa: E402
+
+log = logging.getLogger("wispsim.app")
+
+pn.extension("plotly", "tabulator", notifications=False)
+
+ASSETS = HERE.parent / "assets"
+CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
+STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static/
+
+PRESET_LABELS = {
+    "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
+    "Fig. 2 — retraction 150→15 m, ω₁ = 1 deg/s": "fig2",
+    "Fig. 4 — spin-up of the 150 m boom": "fig4",
+    "Fig. 5 — extrusion, ω₃ = 0.1 ω₁": "fig5",
+    "Fig. 6 — retraction, ω₃ = 0.1 ω₁": "fig6",
+    "custom (file, library or link)": "custom",
+}
+
+# (param, widget kind, soft start, soft end, step)
+SLIDERS = {
+    "omega1_deg_s": (-3.0, 3.0, 0.01), "omega2_deg_s": (-3.0, 3.0, 0.01), "omega3_deg_s": (-3.0, 3.0, 0.01),
+    "rise_time_s": (1.0, 1200.0, 1.0),
+    "initial_length_m": (1.0, 300.0, 0.5), "final_length_m": (1.0, 300.0, 0.5),
+    "v_max_m_s": (0.01, 0.5, 0.001), "t_max_s": (100.0, 5000.0, 10.0), "duration_s": (100.0, 5000.0, 1.0),
+    "hold_s": (0.0, 3000.0, 10.0), "damping_ratio": (0.0, 0.5, 0.005),
+    "link_length_m": (1.0, 20.0, 0.5), "exit_offset_m": (0.0, 10.0, 0.1), "dt_s": (0.1, 10.0, 0.1),
+}
+INPUTS = ("tube_outer_diameter_m", "tube_wall_m", "mass_per_length_kg_m", "youngs_modulus_GPa", "EI_Nm2",
+          "EJ_Nm2", "allowable_root_moment_Nm")
+CHOICES = {
+    "spin_kind": {"constant ω": "constant", "spin-up (Eq. 33)": "spinup", "table (from a file)": "table"},
+    "operation": {"extrude": "extrude", "retract": "retract", "fixed length": "fixed"},
+    "profile": {"paper (Eqs. 34/35)": "paper", "smooth": "smooth"},
+    "initial_state": {"at rest, undeformed": "rest_undeformed", "steady-spin equilibrium": "steady_spin"},
+}
+
+
+class Controls:
+    """Widgets bound to the state. Sliders update the state on release (``value_throttled``)."""
+
+    def __init__(self, state: AppState):
+        self.state = state
+        self.widgets: dict[str, pn.widgets.Widget] = {}
+        self.errors: dict[str, pn.pane.HTML] = {}
+        self._syncing = set()
+        for pname, (start, end, step) in SLIDERS.items():
+            f = UI_BY_NAME.get(pname)
+            lo, hi = f.bounds_ui() if f else (0.0, 1e5)
+            value = getattr(state, pname)
+            w = pn.widgets.EditableFloatSlider(
+                label=LABELS[pname], start=min(start, value), end=max(end, value), step=step, value=value,
+                fixed_start=lo, fixed_end=hi, sizing_mode="stretch_width", format="0[.]000")
+            self._bind(w, pname, throttled=True)
+        self._bind(pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,
+                                        sizing_mode="stretch_width"), "modes", throttled=True)
+        for pname in INPUTS:
+            self._bind(pn.widgets.FloatInput(label=LABELS[pname], value=getattr(state, pname),
+                                             placeholder="blank: from the tube" if pname.startswith("E") else "",
+                                             sizing_mode="stretch_width"), pname)
+        for pname, options in CHOICES.items():
+            kind = pn.widgets.RadioButtonGroup if pname in ("operation", "profile") else pn.widgets.Select
+            kw = dict(button_type="default") if kind is pn.widgets.RadioButtonGroup else {}
+            self._bind(kind(label=LABELS[pname] if kind is pn.widgets.Select else "", options=options,
+                            value=getattr(state, pname), sizing_mode="stretch_width", **kw), pname)
+        self._bind(pn.widgets.Checkbox(label=LABELS["fit_duration"], value=state.fit_duration), "fit_duration")
+        self.preset = pn.widgets.Select(label="Preset", options=PRESET_LABELS, value=state.preset,
+                                        sizing_mode="stretch_width")
+        self._bind(self.preset, "preset")
+        self.reset = pn.widgets.Button(label="Reset to preset", button_type="light", width=130)
+        self.reset.on_click(self._reset)
+        self.description = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
+        self.damping_note = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], visible=False)
+        state.param.watch(self._on_errors, "errors")
+        state.param.watch(self._on_visibility, ["spin_kind", "operation", "profile", "fit_duration"])
+        state.param.watch(self._on_description, ["scenario", "preset"])
+        state.param.watch(self._on_damping_note, "damping_note")
+        self._on_visibility()
+        self._on_description()
+        self._on_damping_note()
+
+    def _bind(self, widget, pname, throttled=False):
+        self.widgets[pname] = widget
+        self.errors[pname] = pn.pane.HTML("", css_classes=["ws-field-error"], stylesheets=[CSS], visible=False,
+                                          sizing_mode="stretch_width", margin=(0, 10))
+        attr = "value_throttled" if throttled and "value_throttled" in widget.param else "value"
+
+        def to_state(event, pname=pname):
+            if pname in self._syncing:
+                return
+            setattr(self.state, pname, event.new)
+
+        def to_widget(event, pname=pname, widget=widget):
+            self._syncing.add(pname)
+            try:
+                v = event.new
+                if isinstance(v, float) and hasattr(widget, "start") and hasattr(widget, "end"):
+                    if v < widget.start:
+                        widget.start = v
+                    if v > widget.end:
+                        widget.end = v
+                widget.value = v
+            finally:
+                self._syncing.discard(pname)
+
+        widget.param.watch(to_state, attr)
+        self.state.param.watch(to_widget, pname)
+
+    def field(self, pname):
+        return pn.Column(self.widgets[pname], self.errors[pname], margin=0, sizing_mode="stretch_width")
+
+    def _reset(self, *_):
+        if self.state.preset in wispsim.PRESETS:
+            self.state.load_preset(self.state.preset)
+
+    def _on_errors(self, *_):
+        errs = self.state.errors
+        for pname, pane in self.errors.items():
+            msg = errs.get(pname, "")
+            pane.object = f"⚠ {msg}" if msg else ""
+            pane.visible = bool(msg)
+
+    def _on_visibility(self, *_):
+        s = self.state
+        w = self.widgets
+        moving = s.operation != "fixed"
+        paper = s.profile == "paper"
+        w["rise_time_s"].visible = s.spin_kind == "spinup"
+        for i in (1, 2, 3):
+            w[f"omega{i}_deg_s"].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
+            w[f"omega{i}_deg_s"].disabled = s.spin_kind == "table"
+        w["final_length_m"].visible = moving
+        w["profile"].visible = moving
+        w["fit_duration"].visible = moving and paper
+        w["v_max_m_s"].visible = moving and paper and not s.fit_duration
+        w["t_max_s"].visible = moving and paper
+        w["duration_s"].visible = moving and (s.fit_duration or not paper)
+        w["initial_length_m"].label = "Initial length (m)" if moving else "Length (m)"
+        w["hold_s"].label = "Hold after deployment (s)" if moving else "Simulated time (s)"
+
+    def _on_description(self, *_):
+        scn = self.state.scenario
+        text = scn.data.get("description", "") if scn is not None else ""
+        self.description.object = text
+
+    def _on_damping_note(self, *_):
+        self.damping_note.object = self.state.damping_note
+        self.damping_note.visible = bool(self.state.damping_note)
+
+    def sidebar(self):
+        f = self.field
+        return [
+            pn.Column(self.preset, pn.Row(self.reset), self.description, sizing_mode="stretch_width"),
+            pn.Card(f("spin_kind"), f("omega1_deg_s"), f("omega2_deg_s"), f("omega3_deg_s"), f("rise_time_s"),
+                    title="Spin of the base B", sizing_mode="stretch_width"),
+            pn.Card(f("operation"), f("initial_length_m"), f("final_length_m"), f("profile"), f("fit_duration"),
+                    f("v_max_m_s"), f("t_max_s"), f("duration_s"), f("hold_s"),
+                    title="Deployment", sizing_mode="stretch_width"),
+            pn.Card(f("modes"), f("damping_ratio"), self.damping_note, f("link_length_m"), f("exit_offset_m"),
+                    f("initial_state"), f("dt_s"), title="Model and output", sizing_mode="stretch_width"),
+            pn.Card(*[f(p) for p in INPUTS], title="Advanced: boom properties", collapsed=True,
+                    sizing_mode="stretch_width"),
+        ]
+
+
+def _sweep_tab(state: AppState, select_single_run):
+    try:
+        import sweep_view  # written by the sweep engineer; optional
+    except ImportError as exc:
+        return pn.pane.Markdown(f"### Sweeps are not available\nThe sweep view (`app/sweep_view.py`) is not "
+                                f"installed in this build ({exc}).")
+
+    def on_select(scenario):
+        state.load_scenario(scenario, preset="custom", run=True, message=f"Loaded from the sweep: {scenario.data['name']}")
+        select_single_run()
+
+    try:
+        return sweep_view.sweep_panel(on_select)
+    except Exception as exc:  # noqa: BLE001 - the single-run view must keep working
+        log.exception("sweep view failed")
+        return pn.pane.Markdown(f"### The sweep view failed to start\n`{exc!r}`")
+
+
+def _query_from_request() -> dict:
+    args = pn.state.session_args or {}
+    out = {}
+    for key in ("preset", "s"):
+        if key in args and args[key]:
+            raw = args[key][0]
+            out[key] = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
+    return out
 
 
 def create_app():
-    result = wispsim.simulate(wispsim.preset("fig1"))
-    src = ColumnDataSource({"t": result.t, "M": result.root_moment, "y": result.tip_y})
-    p = figure(height=300, sizing_mode="stretch_width", title="Root moment M (N m) vs t (s)")
-    p.line("t", "M", source=src)
-    s = result.summary
-    md = pn.pane.Markdown(f"**Peak M** {s['peak_root_moment_Nm']:.3f} N m · **peak tip** {s['peak_tip_deflection_m']:.3f} m")
-    return pn.template.BootstrapTemplate(title="wispsim", main=[md, pn.pane.Bokeh(p)])
+    state = AppState()
+    query = _query_from_request()
+    pristine = not query.get("s") and query.get("preset", "fig1") in wispsim.PRESETS
+    state.load_query(query, run=False)
+    if pristine:
+        state.run_sync()  # a paper preset: cheap, so the page opens with the result already computed
+
+    controls = Controls(state)
+    plots = TracePlots(state)
+    beam = Beam3D(state, height=430)
+
+    # ---- status, progress, summary --------------------------------------------------------------
+    banner = pn.pane.Alert("", alert_type="info", visible=False, sizing_mode="stretch_width", margin=(0, 5))
+    progress = pn.indicators.Progress(value=0, max=100, bar_color="info", visible=False, height=14,
+                                      sizing_mode="stretch_width")
+    status = pn.pane.HTML("", css_classes=["ws-status"], stylesheets=[CSS], sizing_mode="stretch_width", margin=(0, 10))
+    summary = pn.pane.HTML(summary_html(state.result), stylesheets=[CSS], sizing_mode="stretch_width",
+                           name="summary")
+
+    def on_message(*_):
+        banner.object = state.message
+        banner.alert_type = state.message_kind
+        banner.visible = bool(state.message)
+
+    def on_progress(*_):
+        progress.value = int(round(100 * state.progress))
+        progress.visible = state.running
+        if state.running:
+            status.object = f"computing… {100 * state.progress:.0f} %"
+
+    def on_result(*_):
+        summary.object = summary_html(state.result)
+        r = state.result
+        if r is not None:
+            status.object = (f"<b>{r.scenario.data['name']}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
+                             f"solver {1000 * r.compute_time_s:.0f} ms · update {1000 * state.last_latency_s:.0f} ms")
+            player.param.update(end=max(len(r.t) - 1, 1), step=max(1, len(r.t) // 250))
+            i = int(r.summary["peak_tip_deflection_time_s"] / max(r.t[-1], 1e-9) * (len(r.t) - 1))
+            player.value = min(max(i, 0), len(r.t) - 1)
+            dl_csv.filename = f"{state.file_stem()}.csv"
+            dl_json.filename = f"{state.file_stem()}.json"
+            sync_url()
+
+    state.param.watch(on_message, ["message", "message_kind"])
+    state.param.watch(on_progress, ["progress", "running"])
+    state.param.watch(on_result, "result")
+
+    # ---- player / 3D controls -------------------------------------------------------------------
+    n0 = len(state.result.t) if state.result is not None else 2
+    player = pn.widgets.Player(label="time", start=0, end=max(n0 - 1, 1), value=0, step=max(1, n0 // 250),
+                               interval=120, loop_policy="loop", show_value=False, sizing_mode="stretch_width",
+                               height=70, scale_buttons=0.8, visible_loop_options=["loop", "once", "reflect"])
+    player.param.watch(lambda e: setattr(state, "cursor", int(e.new)), "value")
+    exaggeration = pn.widgets.EditableFloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
+                                                  value=state.exaggeration, fixed_start=1, fixed_end=1000,
+                                                  sizing_mode="stretch_width")
+    exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
+
+    # ---- compare --------------------------------------------------------------------------------
+    pin_btn = pn.widgets.Button(label="Pin this run", button_type="default")
+    clear_btn = pn.widgets.Button(label="Clear pins", button_type="light")
+    nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning")
+    nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
+    zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
+    zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
+    pin_btn.on_click(lambda e: state.pin())
+    clear_btn.on_click(lambda e: state.clear_pins())
+
+    async def run_nonlinear(_):
+        await state.check_nonlinear()
+
+    nl_btn.on_click(run_nonlinear)
+    state.param.watch(lambda e: setattr(nl_msg, "object", e.new), "nonlinear_message")
+    state.param.watch(lambda e: setattr(nl_btn, "loading", e.new), "nonlinear_running")
+
+    # ---- files ----------------------------------------------------------------------------------
+    dl_csv = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.csv_text()), filename="wispsim-fig1.csv",
+                                     label="Download results (CSV)", button_type="primary",
+                                     sizing_mode="stretch_width")
+    dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
+                                      filename="wispsim-fig1.json", label="Download scenario (JSON)",
+                                      button_type="default", sizing_mode="stretch_width")
+    upload = pn.widgets.FileInput(accept=".json,application/json", multiple=False, sizing_mode="stretch_width",
+                                  label="upload")
+
+    def on_upload(event):
+        if event.new is None:
+            return
+        state.load_upload(event.new, upload.filename or "upload")
+
+    upload.param.watch(on_upload, "value")
+
+    # ---- URL ------------------------------------------------------------------------------------
+    def sync_url():
+        if pn.state.location is None:
+            return
+        q = state.url_query()
+        search = "?" + urllib.parse.urlencode(q) if q else ""
+        if pn.state.location.search != search:
+            pn.state.location.search = search
+
+    # ---- library --------------------------------------------------------------------------------
+    library = LibraryView(state, LibraryStore())
+
+    # ---- layout ---------------------------------------------------------------------------------
+    files_card = pn.Card(dl_csv, dl_json, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
+                                                      stylesheets=[CSS], css_classes=["ws-note"]), upload,
+                         title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
+    traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
+    view3d = pn.Column(beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
+    single = pn.Column(
+        pn.Row(progress, sizing_mode="stretch_width"),
+        summary,
+        pn.Row(pn.Column(traces, sizing_mode="stretch_width", styles={"flex": "1 1 58%"}),
+               pn.Column(view3d, sizing_mode="stretch_width", styles={"flex": "1 1 42%"}),
+               sizing_mode="stretch_width"),
+        pn.Row(pin_btn, clear_btn, zoom_M, nl_btn, sizing_mode="stretch_width"),
+        nl_msg,
+        status,
+        sizing_mode="stretch_width",
+    )
+    tabs = pn.Tabs(("Single run", single), ("Library", library.panel), sizing_mode="stretch_width", dynamic=False)
+
+    def select_single_run():
+        tabs.active = 0
+
+    tabs.append(("Sweep", _sweep_tab(state, select_single_run)))
+
+    template = pn.template.BootstrapTemplate(
+        title="wispsim — boom extrusion & retraction from a spinning spacecraft",
+        logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
+        sidebar_width=360, raw_css=[CSS],
+        sidebar=controls.sidebar() + [files_card],
+        main=[banner, tabs],
+    )
+
+    on_message()
+    on_result()
+    if not pristine:
+        pn.state.onload(state.run)  # a linked scenario may be long: stream it after the page is up
+    if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+        library.start_polling()
+    template.wispsim_state = state  # for tests / debugging
+    return template
 
 
-create_app().servable()
+create_app().servable(title="wispsim")

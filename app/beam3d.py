@@ -1,0 +1,110 @@
+"""3D view of the deflected boom at the cursor time: ``pn.pane.Plotly`` with ``go.Scatter3d``.
+
+All particles P1..P_{n+2} (``Result.shape``) in the base frame b1 b2 b3, the base body as a box,
+the axes b1 b2 b3, lateral deflections multiplied by an exaggeration factor. Scene ranges are fixed
+for a whole run so the animation (driven by the Player through ``state.cursor``) does not rescale;
+``uirevision`` keeps the user's camera when the data change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import panel as pn
+import plotly.graph_objects as go
+
+BOX_FACES_I = [0, 0, 4, 4, 0, 0, 1, 1, 0, 0, 3, 3]
+BOX_FACES_J = [1, 2, 5, 6, 1, 5, 2, 6, 3, 7, 2, 6]
+BOX_FACES_K = [2, 3, 6, 7, 5, 4, 6, 5, 7, 4, 6, 7]
+
+
+def _box(s: float, top: float):
+    h = s / 2
+    xs = [-h, h, h, -h, -h, h, h, -h]
+    ys = [-h, -h, h, h, -h, -h, h, h]
+    zs = [top - s] * 4 + [top] * 4
+    return xs, ys, zs
+
+
+class Beam3D:
+    def __init__(self, state, height: int = 470):
+        self.state = state
+        self.fig = go.Figure(data=[
+            go.Scatter3d(x=[], y=[], z=[], mode="lines+markers", name="boom (particles)",
+                         line=dict(color="#1b3a5c", width=6), marker=dict(size=3, color="#1b3a5c")),
+            go.Scatter3d(x=[], y=[], z=[], mode="markers", name="tip P₁", marker=dict(size=6, color="#d62728")),
+            go.Mesh3d(x=[], y=[], z=[], i=BOX_FACES_I, j=BOX_FACES_J, k=BOX_FACES_K, name="base body B",
+                      color="#b0b7c3", opacity=0.55, flatshading=True, showlegend=True, hoverinfo="name"),
+            go.Scatter3d(x=[], y=[], z=[], mode="lines+text", name="b₁ b₂ b₃", text=[],
+                         textfont=dict(size=14, color="#333333"), line=dict(color="#555555", width=4),
+                         hoverinfo="skip"),
+        ])
+        self.fig.update_layout(
+            margin=dict(l=0, r=0, t=30, b=0), uirevision="keep", showlegend=True,
+            legend=dict(x=0, y=1, bgcolor="rgba(255,255,255,0.6)", font=dict(size=10)),
+            title=dict(text="", x=0.02, y=0.98, font=dict(size=13)),
+            scene=dict(aspectmode="manual", aspectratio=dict(x=0.6, y=0.6, z=1.6),
+                       camera=dict(eye=dict(x=1.6, y=1.3, z=0.5), up=dict(x=0, y=0, z=1)),
+                       xaxis=dict(title="b₁ (m)"), yaxis=dict(title="b₂ (m)"), zaxis=dict(title="b₃ (m)")),
+        )
+        self.pane = pn.pane.Plotly(self.fig, height=height, sizing_mode="stretch_width",
+                                   config={"displaylogo": False, "responsive": True})
+        self._static_for = None
+        state.param.watch(self._on_result, "result")
+        state.param.watch(self._redraw, ["cursor"])
+        state.param.watch(self._on_exaggeration, ["exaggeration"])
+        if state.result is not None:
+            self._on_result()
+
+    # ---- geometry ------------------------------------------------------------------------------
+    def _set_static(self, r, k):
+        """Ranges, box and axes for the whole run (do not change while the Player animates)."""
+        lateral = np.nanmax(np.abs(np.concatenate([r.x_particles.ravel(), r.y_particles.ravel(), [0.0]])))
+        zmax = float(np.max(r.length) + r.exit_offset + r.link_length)
+        s = max(2.0, 0.04 * zmax)  # base body side
+        w = max(1.25 * k * lateral, 0.08 * zmax, s)
+        top = r.exit_offset
+        bx, by, bz = _box(s, top)
+        box = self.fig.data[2]
+        box.update(x=bx, y=by, z=bz)
+        a = 0.8 * w
+        axes = self.fig.data[3]
+        axes.update(x=[0, a, None, 0, 0, None, 0, 0], y=[0, 0, None, 0, a, None, 0, 0],
+                    z=[0, 0, None, 0, 0, None, 0, 0.25 * zmax],
+                    text=["", "b₁", "", "", "b₂", "", "", "b₃"])
+        self.fig.layout.scene.xaxis.range = [-w, w]
+        self.fig.layout.scene.yaxis.range = [-w, w]
+        self.fig.layout.scene.zaxis.range = [top - 1.5 * s, zmax * 1.03]
+        self.fig.layout.scene.xaxis.title.text = f"b₁ (m, deflection ×{k:g})"
+        self.fig.layout.scene.yaxis.title.text = f"b₂ (m, deflection ×{k:g})"
+
+    def _update_shape(self, r, i, k):
+        p = r.shape(i)
+        boom, tip = self.fig.data[0], self.fig.data[1]
+        boom.update(x=k * p[:, 0], y=k * p[:, 1], z=p[:, 2])
+        tip.update(x=[k * p[0, 0]], y=[k * p[0, 1]], z=[p[0, 2]])
+        n = int(r.n_links[i])
+        self.fig.layout.title.text = (f"t = {r.t[i]:.0f} s · l = {r.length[i]:.1f} m · n = {n} · "
+                                      f"tip ({r.tip_x[i]:.3g}, {r.tip_y[i]:.3g}) m")
+
+    def _redraw(self, *_, static=False):
+        r = self.state.result
+        if r is None or not len(r.t):
+            return
+        i = min(max(self.state.cursor, 0), len(r.t) - 1)
+        k = float(self.state.exaggeration)
+        with self.fig.batch_update():
+            if static:
+                self._set_static(r, k)
+            self._update_shape(r, i, k)
+        self.pane.param.trigger("object")
+
+    def _on_result(self, *_):
+        self._redraw(static=True)
+
+    def _on_exaggeration(self, *_):
+        self._redraw(static=True)
+
+    def trace_data(self):
+        """Boom coordinates currently shown (for tests)."""
+        b = self.fig.data[0]
+        return np.asarray(b.x), np.asarray(b.y), np.asarray(b.z)

@@ -1,0 +1,222 @@
+"""Time-history plots and summary cards.
+
+Plain Bokeh figures over ``ColumnDataSource`` objects in ``pn.pane.Bokeh`` (ECOSYSTEM.md: a
+streamed CDS costs a fraction of a HoloViews DynamicMap + Buffer). A run clears the live source
+and ``.stream``s each window the solver yields; pinned runs and the nonlinear check are extra
+sources drawn dashed / dotted. One vertical ``Span`` per figure is the shared time cursor.
+"""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+import panel as pn
+from bokeh.models import ColumnDataSource, HoverTool, Span
+from bokeh.plotting import figure
+
+PIN_COLOURS = ("#7f7f7f", "#9467bd", "#8c564b", "#e377c2")
+LIVE = {"x": "#1f77b4", "y": "#d62728", "M": "#1b3a5c", "l": "#2ca02c"}
+NONLINEAR_COLOUR = "#ff7f0e"
+FIG_KW = dict(sizing_mode="stretch_width", toolbar_location="right", tools="pan,box_zoom,wheel_zoom,reset,save",
+              active_scroll=None)
+
+# thresholds of M / allowable for the card colour
+AMBER_FROM, RED_FROM = 0.8, 1.0
+
+
+def _empty():
+    return {"t": np.zeros(0), "tip_x": np.zeros(0), "tip_y": np.zeros(0), "M": np.zeros(0), "length": np.zeros(0)}
+
+
+def _rows(r) -> dict:
+    return {"t": np.asarray(r.t, float), "tip_x": np.asarray(r.tip_x, float), "tip_y": np.asarray(r.tip_y, float),
+            "M": np.asarray(r.root_moment, float), "length": np.asarray(r.length, float)}
+
+
+def _finish(fig, legend_items=None):
+    fig.xaxis.axis_label = "t (s)"
+    fig.title.text_font_size = "12pt"
+    fig.toolbar.logo = None
+    if fig.legend:
+        fig.legend.location = "top_left"
+        fig.legend.click_policy = "hide"
+        fig.legend.label_text_font_size = "9pt"
+        fig.legend.background_fill_alpha = 0.6
+    return fig
+
+
+class TracePlots:
+    """Tip deflection, root moment with the allowable line, boom length; shared x range and cursor."""
+
+    def __init__(self, state):
+        self.state = state
+        self.src = ColumnDataSource(_empty(), name="live")
+        self.nl_src = ColumnDataSource(_empty(), name="nonlinear")
+        self.pin_srcs = [ColumnDataSource(_empty(), name=f"pin{i}") for i in range(len(PIN_COLOURS))]
+        self.allow_src = ColumnDataSource({"t": [0.0, 1.0], "A": [135.0, 135.0]}, name="allowable")
+
+        self.f_tip = figure(height=230, title="Tip deflection x₁, y₁ (m)", y_axis_label="m", **FIG_KW)
+        self.f_M = figure(height=230, title="Root bending moment M (N·m)", y_axis_label="N·m",
+                          x_range=self.f_tip.x_range, **FIG_KW)
+        self.f_len = figure(height=190, title="Boom outside length l (m)", y_axis_label="m",
+                            x_range=self.f_tip.x_range, **FIG_KW)
+        self.figs = (self.f_tip, self.f_M, self.f_len)
+
+        self.pin_renderers = []
+        for i, (src, colour) in enumerate(zip(self.pin_srcs, PIN_COLOURS)):
+            kw = dict(source=src, line_color=colour, line_dash="dashed", line_width=1.5, visible=False)
+            lab = f"pin {i + 1}"
+            self.pin_renderers.append([self.f_tip.line("t", "tip_y", legend_label=lab, **kw),
+                                       self.f_tip.line("t", "tip_x", legend_label=lab, **kw),
+                                       self.f_M.line("t", "M", legend_label=lab, **kw),
+                                       self.f_len.line("t", "length", legend_label=lab, **kw)])
+        nl = dict(source=self.nl_src, line_color=NONLINEAR_COLOUR, line_dash="dotted", line_width=2.5, visible=False)
+        self.nl_renderers = [self.f_tip.line("t", "tip_x", legend_label="x₁ nonlinear", **nl),
+                             self.f_tip.line("t", "tip_y", legend_label="y₁ nonlinear", **nl),
+                             self.f_M.line("t", "M", legend_label="M nonlinear", **nl)]
+
+        rx = self.f_tip.line("t", "tip_x", source=self.src, line_color=LIVE["x"], line_width=2, legend_label="x₁")
+        ry = self.f_tip.line("t", "tip_y", source=self.src, line_color=LIVE["y"], line_width=2, legend_label="y₁")
+        rm = self.f_M.line("t", "M", source=self.src, line_color=LIVE["M"], line_width=2, legend_label="M")
+        rl = self.f_len.line("t", "length", source=self.src, line_color=LIVE["l"], line_width=2, legend_label="l")
+        # the allowable moment, drawn as data so the y range always includes it (the margin is visible)
+        self.allow_r = self.f_M.line("t", "A", source=self.allow_src, line_color="#c0392b", line_dash="dashed",
+                                     line_width=2, legend_label="allowable")
+        self._m_data_renderers = [rm] + [r[2] for r in self.pin_renderers] + [self.nl_renderers[2]]
+        for fig, rends, fmt in ((self.f_tip, [rx, ry], "@tip_x{0.0000} / @tip_y{0.0000} m"),
+                                (self.f_M, [rm], "@M{0.000} N·m"), (self.f_len, [rl], "@length{0.00} m")):
+            fig.add_tools(HoverTool(renderers=rends, mode="vline", tooltips=[("t", "@t{0.0} s"), ("", fmt)]))
+
+        self.cursors = [Span(location=0.0, dimension="height", line_color="#555555", line_width=1.5,
+                             line_dash="dotdash", name="cursor") for _ in self.figs]
+        for fig, span in zip(self.figs, self.cursors):
+            fig.add_layout(span)
+            _finish(fig)
+        self._legend_visibility()
+        self.panes = [pn.pane.Bokeh(f, sizing_mode="stretch_width") for f in self.figs]
+
+        state.param.watch(self._on_started, "started")
+        state.param.watch(self._on_chunk, "chunk")
+        state.param.watch(self._on_result, "result")
+        state.param.watch(self._on_cursor, "cursor")
+        state.param.watch(self._on_pins, "pinned")
+        state.param.watch(self._on_nonlinear, "nonlinear_result")
+        self._gen = None
+        if state.result is not None:
+            self._on_result()
+
+    # ---- streaming ---------------------------------------------------------------------------
+    def _on_started(self, event):
+        gen, scn = event.new
+        self._gen = gen
+        with pn.io.unlocked():
+            self.src.data = _empty()
+            self.nl_src.data = _empty()
+            for r in self.nl_renderers:
+                r.visible = False
+            self._legend_visibility()
+            allowable = scn.boom["allowable_root_moment_Nm"]
+            self.allow_src.data = {"t": [0.0, 1.0], "A": [allowable, allowable]}
+
+    def _on_chunk(self, event):
+        gen, part, _progress = event.new
+        if gen != self._gen:
+            return
+        with pn.io.unlocked():
+            self.src.stream(_rows(part))
+
+    def _on_result(self, *_):
+        r = self.state.result
+        if r is None:
+            return
+        s = r.summary
+        with pn.io.unlocked():
+            rows = _rows(r)
+            if len(self.src.data["t"]) != len(rows["t"]) or self._gen != self.state.generation:
+                self.src.data = rows  # restore after a failed run, or the first page
+            a = s["allowable_root_moment_Nm"]
+            self.allow_src.data = {"t": [float(r.t[0]), float(r.t[-1])], "A": [a, a]}
+            margin = 1.0 - s["root_moment_ratio"]
+            self.f_M.title.text = (f"Root moment M (N·m): peak {s['peak_root_moment_Nm']:.3g} = "
+                                   f"{100 * s['root_moment_ratio']:.1f} % of allowable {a:g} · margin {100 * margin:.0f} %")
+            self.f_M.title.text_color = "#c0392b" if margin < 0 else "#222222"
+        self._gen = self.state.generation
+        self._on_cursor()
+
+    def set_zoom_M(self, zoom: bool):
+        """zoom: M axis fitted to the curves; otherwise it always includes the allowable line."""
+        with pn.io.unlocked():
+            self.f_M.y_range.renderers = self._m_data_renderers if zoom else "auto"
+
+    def _on_cursor(self, *_):
+        r = self.state.result
+        if r is None or not len(r.t):
+            return
+        i = min(max(self.state.cursor, 0), len(r.t) - 1)
+        with pn.io.unlocked():
+            for span in self.cursors:
+                span.location = float(r.t[i])
+
+    def _on_pins(self, *_):
+        pins = self.state.pinned
+        with pn.io.unlocked():
+            for i, (src, rends) in enumerate(zip(self.pin_srcs, self.pin_renderers)):
+                on = i < len(pins)
+                src.data = ({k: np.asarray(pins[i][k], float) for k in ("t", "tip_x", "tip_y", "M", "length")}
+                            if on else _empty())
+                for rend in rends:
+                    rend.visible = on
+            self._legend_visibility()
+
+    def _legend_visibility(self):
+        for fig in self.figs:
+            for item in fig.legend[0].items:
+                item.visible = any(r.visible for r in item.renderers)
+
+    def _on_nonlinear(self, *_):
+        r = self.state.nonlinear_result
+        with pn.io.unlocked():
+            if r is None:
+                self.nl_src.data = _empty()
+                for rend in self.nl_renderers:
+                    rend.visible = False
+                self._legend_visibility()
+                return
+            self.nl_src.data = _rows(r)
+            for rend in self.nl_renderers:
+                rend.visible = True
+            self._legend_visibility()
+
+
+def _card(title: str, value: str, sub: str = "", kind: str = "neutral") -> str:
+    return (f'<div class="ws-card ws-{kind}"><div class="ws-card-title">{html.escape(title)}</div>'
+            f'<div class="ws-card-value">{value}</div><div class="ws-card-sub">{sub}</div></div>')
+
+
+def summary_html(result, running: bool = False, progress: float = 0.0) -> str:
+    """The summary cards (HTML) for a Result; text is what the browser tests read."""
+    if result is None:
+        return '<div class="ws-cards"><div class="ws-card">computing Fig. 1…</div></div>'
+    s = result.summary
+    ratio = s["root_moment_ratio"]
+    kind = "red" if ratio >= RED_FROM else ("amber" if ratio >= AMBER_FROM else "green")
+    valid = s["linear_valid"]
+    cards = [
+        _card("Peak tip deflection", f'<span class="ws-peak-tip">{s["peak_tip_deflection_m"]:.4g}</span> m',
+              f'|x₁| {s["peak_tip_x_m"]:.3g} m, |y₁| {s["peak_tip_y_m"]:.3g} m · t = {s["peak_tip_deflection_time_s"]:.0f} s'),
+        _card("Peak root moment M", f'<span class="ws-peak-M">{s["peak_root_moment_Nm"]:.4g}</span> N·m',
+              f'<b>{100 * ratio:.1f} %</b> of allowable {s["allowable_root_moment_Nm"]:g} N·m · '
+              f't = {s["peak_root_moment_time_s"]:.0f} s', kind),
+        _card("Linear validity", "valid" if valid else "check nonlinear",
+              f'max link rotation {s["peak_link_rotation_rad"]:.3g} rad (limit {s["linear_validity_limit_rad"]:g})',
+              "green" if valid else "amber"),
+        _card("Deployment", f'<span class="ws-duration">{s["deployment_duration_s"]:.0f}</span> s',
+              f'{result.scenario.deployment["operation"]} → final l = {s["final_length_m"]:.4g} m · '
+              f'{s["stage_switches"]} stage switches'),
+        _card("Compute", f'{1000 * s["compute_time_s"]:.0f} ms',
+              f'{len(result.t)} outputs · {s["model"]} / {s["method"]}'),
+    ]
+    flags = "".join(f'<li>{html.escape(f)}</li>' for f in s["flags"])
+    flag_html = f'<ul class="ws-flags">{flags}</ul>' if flags else ""
+    return f'<div class="ws-cards">{"".join(cards)}</div>{flag_html}'
