@@ -1,0 +1,316 @@
+"""Unit tests of the dashboard's state (app/state.py) and library store, without a browser or panel."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import pathlib
+import sqlite3
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+import wispsim
+
+APP = pathlib.Path(__file__).resolve().parents[1] / "app"
+sys.path.insert(0, str(APP))
+
+import library_store  # noqa: E402
+import state as app_state  # noqa: E402
+from state import AppState, field_to_param  # noqa: E402
+
+
+@pytest.fixture
+def st():
+    s = AppState()
+    s.run_sync()
+    return s
+
+
+def test_state_module_does_not_import_panel():
+    import subprocess
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import state, library_store; "
+            "print('panel' in sys.modules, 'bokeh' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code, str(APP)], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_opens_with_fig1_computed_exactly(st):
+    ref = wispsim.simulate(wispsim.preset("fig1"))
+    assert st.scenario == wispsim.preset("fig1")  # untouched widgets: bit-exact preset
+    assert st.csv_text() == ref.to_csv()
+    assert st.result.summary["peak_root_moment_Nm"] == ref.summary["peak_root_moment_Nm"]
+    assert st.omega1_deg_s == pytest.approx(1.0)
+    assert st.url_query() == {"preset": "fig1"}
+
+
+def test_widget_units_are_converted_at_the_edge(st):
+    peak0 = st.result.summary["peak_root_moment_Nm"]
+    st.omega1_deg_s = 2.0  # watchers run the solve (no loop: param drives it to completion)
+    assert st.scenario.get("spin.omega_rad_s")[0] == pytest.approx(2.0 * math.pi / 180.0, rel=1e-15)
+    assert st.result.summary["peak_root_moment_Nm"] > 1.5 * peak0
+    st.youngs_modulus_GPa = 150.0
+    assert st.scenario.get("boom.youngs_modulus_Pa") == pytest.approx(150e9)
+    # untouched fields keep the loaded value exactly
+    assert st.scenario.get("deployment.v_max_m_s") == 0.133
+
+
+def test_invalid_input_names_the_field_and_keeps_the_previous_result(st):
+    good, gen = st.result, st.generation
+    st.final_length_m = 5.0  # shorter than the initial length for an extrusion
+    assert "final_length_m" in st.errors
+    assert "deployment.final_length_m" in st.errors["final_length_m"]
+    assert st.result is good and st.generation == gen
+    assert st.message_kind == "danger"
+    st.final_length_m = 150.0
+    assert st.errors == {} and st.result is not good
+
+
+def test_modes_error_goes_next_to_nu(st):
+    st.modes = 16
+    st.initial_length_m = 20.0  # n = 3 links at the shortest stage: nu <= 6
+    assert "modes" in st.errors
+
+
+def test_error_field_mapping():
+    assert field_to_param("spin.omega_rad_s[2]") == "omega3_deg_s"
+    assert field_to_param("deployment.duration_s") == "duration_s"
+    assert field_to_param("chain.damping_ratio[3]") == "damping_ratio"
+    assert field_to_param("spin.table_t_s") == "spin_kind"
+    assert field_to_param("(file)") == "general"
+    for f in app_state.UI_FIELDS:
+        assert field_to_param(f.dotted if f.index is None else f"{f.dotted}[{f.index}]") == f.pname
+
+
+def test_preset_fig2_switches_to_retraction(st):
+    st.preset = "fig2"
+    assert st.operation == "retract"
+    r = st.result
+    assert r.length[0] == pytest.approx(150.0) and r.length[-1] == pytest.approx(15.0)
+    assert np.all(np.diff(r.length) <= 1e-12)
+    assert st.scenario == wispsim.preset("fig2")
+
+
+def test_all_presets_round_trip_through_the_widgets():
+    s = AppState()
+    s.run_sync()
+    for name in list(wispsim.PRESETS)[::-1]:
+        s.preset = name
+        assert s.scenario == wispsim.preset(name), name
+        assert s.current_scenario() == wispsim.preset(name)
+
+
+def test_duration_fit_and_smooth_profile(st):
+    st.fit_duration = True
+    st.duration_s = 1200.0
+    assert st.scenario.get("deployment.duration_s") == 1200.0
+    assert st.result.summary["deployment_duration_s"] == pytest.approx(1200.0, rel=1e-6)
+    st.fit_duration = False
+    assert st.scenario.get("deployment.duration_s") is None
+    st.profile = "smooth"
+    assert st.scenario.get("deployment.duration_s") == st.duration_s
+
+
+def test_spinup_and_fixed(st):
+    st.preset = "fig4"
+    assert st.spin_kind == "spinup" and st.operation == "fixed"
+    assert st.scenario == wispsim.preset("fig4")
+    st.rise_time_s = 100.0
+    assert st.scenario.get("spin.rise_time_s") == 100.0
+
+
+def test_url_round_trip(st):
+    st.omega1_deg_s = 1.5
+    st.hold_s = 300.0
+    q = st.url_query()
+    assert q["preset"] == "fig1" and len(q["s"]) < 200  # only the changed fields
+    other = AppState()
+    assert other.load_query(q, run=False)
+    assert other.current_scenario() == st.scenario
+
+
+@pytest.mark.parametrize("query", [
+    {"preset": "fig9"},
+    {"preset": "fig1", "s": "{not json"},
+    {"preset": "fig1", "s": "[1, 2]"},
+    {"preset": "fig1", "s": '{"spin": {"omega_rad_s": [3, 0, 0]}}'},
+    {"preset": "fig1", "s": '{"spin": {"omega_rad_s": [NaN, 0, 0]}}'},
+    {"preset": "fig1", "s": '{"spin": 5}'},
+    {"preset": "fig1", "s": '{"evil": "__import__(\\"os\\")"}'},
+    {"preset": "fig1", "s": "[" * 5000},
+    {"preset": "fig1", "s": '{"a":' + "1" * 30000 + "}"},
+])
+def test_bad_url_gives_a_message_and_fig1(query):
+    s = AppState()
+    assert not s.load_query(query, run=True)
+    assert s.message_kind == "warning" and "not loaded" in s.message
+    assert s.scenario == wispsim.preset("fig1")
+    s.omega1_deg_s = 2.0  # keeps working
+    assert s.scenario.get("spin.omega_rad_s")[0] == pytest.approx(2 * math.pi / 180)
+
+
+def test_upload_valid_file(st):
+    scn = wispsim.preset("fig5").with_overrides({"name": "mine", "chain.damping_ratio": [0.05, 0.04, 0.03, 0.02]})
+    assert st.load_upload(scn.to_json().encode(), "mine.json")
+    assert st.preset == "custom" and st.scenario == scn  # the per-mode damping list is kept
+    assert "ζ per mode" in st.damping_note
+    assert st.csv_text() == wispsim.simulate(scn).to_csv()
+
+
+@pytest.mark.parametrize("data", [
+    b"{bad json", b"\xff\xfe\x00garbage", b"[]", b'{"deployment": {"v_max_m_s": "fast"}}',
+    b'{"spin": {"omega_rad_s": [1e309, 0, 0]}}', b"x" * 1_000_001, b"", b'{"model": "nonlinear", "x": 1}',
+])
+def test_bad_upload_gives_a_message_and_the_app_keeps_working(st, data):
+    good = st.result
+    assert not st.load_upload(data, "bad.json")
+    assert st.message_kind == "danger" and "bad.json" in st.message
+    assert st.result is good
+    st.omega2_deg_s = 0.5
+    assert st.result is not good and st.scenario.get("spin.omega_rad_s")[1] == pytest.approx(0.5 * math.pi / 180)
+
+
+def test_stale_runs_are_dropped():
+    s = AppState()
+    s.run_sync()
+    published = []
+    s.param.watch(lambda e: published.append(e.new.scenario.get("spin.omega_rad_s")[0]), "result")
+
+    async def main():
+        s.omega1_deg_s = 2.0  # schedules run A on this loop
+        s.omega1_deg_s = 3.0  # schedules run B: A becomes stale
+        for _ in range(500):
+            await asyncio.sleep(0.01)
+            if published and not s.running:
+                break
+
+    asyncio.run(main())
+    assert published == [pytest.approx(3.0 * math.pi / 180)]
+    assert s.scenario.get("spin.omega_rad_s")[0] == pytest.approx(3.0 * math.pi / 180)
+
+
+def test_streamed_windows_concatenate_to_the_result():
+    s = AppState()
+    s.run_sync()
+    chunks = []
+    s.param.watch(lambda e: chunks.append(e.new), "chunk")
+    started = []
+    s.param.watch(lambda e: started.append(e.new), "started")
+
+    async def main():
+        app_state.STREAM_PUSH_INTERVAL_S, old = 0.0, app_state.STREAM_PUSH_INTERVAL_S
+        try:
+            s.dt_s = 0.5
+            for _ in range(1000):
+                await asyncio.sleep(0.01)
+                if not s.running and s.result.scenario.get("output.dt_s") == 0.5:
+                    break
+        finally:
+            app_state.STREAM_PUSH_INTERVAL_S = old
+
+    asyncio.run(main())
+    assert len(started) == 1 and len(chunks) > 1
+    t = np.concatenate([c[1].t for c in chunks])
+    np.testing.assert_array_equal(t, s.result.t)
+    assert [c[2] for c in chunks] == sorted(c[2] for c in chunks) and chunks[-1][2] == 1.0
+
+
+def test_pins_and_nonlinear_message(st):
+    st.pin()
+    st.omega1_deg_s = 2.0
+    st.pin()
+    assert [p["label"].split(":")[0] for p in st.pinned] == ["pin 1", "pin 2"]
+    for _ in range(5):
+        st.pin()
+    assert len(st.pinned) == app_state.MAX_PINS
+    st.clear_pins()
+    assert st.pinned == []
+    asyncio.run(st.check_nonlinear())
+    assert st.nonlinear_message  # either the nonlinear result or why it is not available
+    assert not st.nonlinear_running
+
+
+def test_failed_run_keeps_previous_result(st, monkeypatch):
+    good = st.result
+
+    def boom(scn, chunk_points=300):
+        raise wispsim.SimulationError("diverged at t = 12 s in stage n = 3")
+        yield  # pragma: no cover
+
+    monkeypatch.setattr(app_state, "stream", boom)
+    st.omega1_deg_s = 2.5
+    assert st.result is good and "diverged" in st.message and not st.running
+
+
+def test_sessions_are_independent():
+    a, b = AppState(), AppState()
+    a.run_sync()
+    b.run_sync()
+    a.omega1_deg_s = 2.0
+    assert b.omega1_deg_s == pytest.approx(1.0) and b.scenario == wispsim.preset("fig1")
+
+
+# ---- library store --------------------------------------------------------------------------------
+def test_library_env_path(tmp_path, monkeypatch):
+    monkeypatch.setenv("WISPSIM_LIBRARY", str(tmp_path / "lib.sqlite3"))
+    assert library_store.LibraryStore().path == str(tmp_path / "lib.sqlite3")
+    monkeypatch.delenv("WISPSIM_LIBRARY")
+    assert library_store.LibraryStore().path == "./wispsim-library.sqlite3"
+
+
+def test_library_save_list_load(tmp_path, st):
+    store = library_store.LibraryStore(str(tmp_path / "lib.sqlite3"))
+    i = store.save("fig1 baseline", "the paper's case", st.scenario, st.result.summary)
+    rows = store.list()
+    assert rows[0]["id"] == i and rows[0]["name"] == "fig1 baseline" and rows[0]["note"] == "the paper's case"
+    assert rows[0]["peak_root_moment_Nm"] == st.result.summary["peak_root_moment_Nm"]
+    assert rows[0]["peak_tip_deflection_m"] == st.result.summary["peak_tip_deflection_m"]
+    meta, scn = store.load(i)
+    assert scn == st.scenario and meta["name"] == "fig1 baseline"
+    with sqlite3.connect(store.path) as con:
+        assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    with pytest.raises(library_store.LibraryError):
+        store.save("  ", "", st.scenario)
+    with pytest.raises(library_store.LibraryError):
+        store.load(12345)
+
+
+def test_library_concurrent_saves_lose_nothing(tmp_path):
+    path = str(tmp_path / "lib.sqlite3")
+    scn = wispsim.preset("fig1")
+    errors = []
+
+    def writer(k):
+        store = library_store.LibraryStore(path)  # each thread its own store, like separate sessions
+        try:
+            for j in range(25):
+                store.save(f"w{k}-{j}", "", scn, {"peak_root_moment_Nm": float(j)})
+        except Exception as exc:  # pragma: no cover
+            errors.append(exc)
+
+    threads = [threading.Thread(target=writer, args=(k,)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    names = {r["name"] for r in library_store.LibraryStore(path).list(limit=1000)}
+    assert names == {f"w{k}-{j}" for k in range(8) for j in range(25)}
+
+
+def test_library_rejects_tampered_entry(tmp_path, st):
+    store = library_store.LibraryStore(str(tmp_path / "lib.sqlite3"))
+    i = store.save("x", "", st.scenario, st.result.summary)
+    with sqlite3.connect(store.path) as con:
+        con.execute("UPDATE entries SET scenario_json = ? WHERE id = ?", (json.dumps({"spin": 1}), i))
+    with pytest.raises(library_store.LibraryError, match="no longer validates"):
+        store.load(i)
+
+
+def test_library_unwritable_path_is_a_clear_error(st):
+    store = library_store.LibraryStore("/nonexistent-dir/x/lib.sqlite3")
+    with pytest.raises(library_store.LibraryError, match="cannot open|database"):
+        store.save("a", "", st.scenario)
