@@ -797,10 +797,13 @@ def run_sweep_cli(args) -> int:
     spec = load_spec(args.spec)
     if args.scheduler and args.workers is not None:
         raise ValueError("--scheduler and --workers: give one (an existing cluster, or a LocalCluster of N workers)")
-    bar = tqdm(total=spec.n_rows, unit="scenario", file=sys.stderr, desc="sweep", dynamic_ncols=True,
-               mininterval=0.2)
+    bar = None
 
-    def progress(done, total):
+    def progress(done, total):  # the bar appears once the output is open (errors before it print alone)
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, initial=done, unit="scenario", file=sys.stderr, desc="sweep",
+                       dynamic_ncols=True, mininterval=0.2)
         bar.n = done
         bar.refresh()
 
@@ -808,7 +811,8 @@ def run_sweep_cli(args) -> int:
         df = sweep(spec, scheduler=args.scheduler, workers=args.workers, out=args.out, resume=args.resume,
                    progress=progress)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
     a = df.attrs
     ok = int((df["status"] == "ok").sum())
     errors = len(df) - ok - a["rows_not_run"]
