@@ -164,6 +164,9 @@ def plan(dep: dict, link_length: float) -> DeploymentPlan:
     else:
         duration = dep["duration_s"]
         offset = dep["paper_offset_s"]
+        if duration is not None and duration > T:
+            raise DeploymentError("deployment.duration_s", f"value {duration:g} s is longer than the paper "
+                                  f"profile lasts (t_max_s = {T:g} s); raise t_max_s or use the smooth profile")
         if offset is None:
             # Paper timing: retraction from tau = 0; extrusion is its time reverse (offset T - D_ret).
             if retract:

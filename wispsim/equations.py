@@ -20,7 +20,10 @@ import numpy as np
 from .modal import ModalTables
 
 
-def _g(tb: ModalTables, name: str, n: np.ndarray) -> np.ndarray:
+def _g(tb: ModalTables, name: str, n) -> np.ndarray:
+    """Table rows for stages n: an int array (one stage per time) or a single int (a view, no copy)."""
+    if isinstance(n, int):
+        return getattr(tb, name)[n - 1 : n]
     return getattr(tb, name)[n - 1]
 
 

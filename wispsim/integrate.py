@@ -150,11 +150,9 @@ def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=
     out = np.full((len(t_out), 2 * nu + 1), np.nan)
     y = s0[: 2 * nu].copy()
     for (ta, tb_, n, switch) in segments:
-        nn = np.array([n])
-
-        def rhs(t, x):
-            A = augmented_matrices(tb, nn, np.array([t]), inputs, zeta)[0]
-            return A[: 2 * nu, : 2 * nu] @ x + A[: 2 * nu, 2 * nu]
+        def rhs(t, x, n=int(n)):
+            Kt, Dt, f = system_matrices(tb, n, *inputs(np.array([t]), n), zeta)
+            return np.concatenate([x[nu:], f[0] - Kt[0] @ x[:nu] - Dt[0] @ x[nu:]])
 
         mask = (t_out >= ta) & (t_out <= tb_)
         if tb_ > ta:

@@ -26,6 +26,12 @@ def output_times(total: float, dt: float) -> np.ndarray:
     return t
 
 
+# Steps per input timescale for the fast path: 150 keeps x1, y1, M within ~2e-5 of the reference
+# for a 74 s spin-up (tests/test_accuracy.py); with the paper's 300 s spin-up or 1500 s T_max the
+# 1 s cap governs.
+STEPS_PER_TIMESCALE = 150.0
+
+
 class Prepared:
     """Everything about a scenario that does not depend on the integration: plan, inputs, tables."""
 
@@ -42,6 +48,18 @@ class Prepared:
         self.total = self.plan.t_end + scenario.deployment["hold_s"]
         self.t_out = output_times(self.total, scenario.data["output"]["dt_s"])
         self.breaks = np.concatenate([self.plan.switch_times, [self.plan.t_end], self.spin.breakpoints])
+        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
+
+    def input_timescale(self) -> float:
+        """Shortest time over which omega(t) or d(t) change shape: Magnus-4 errors scale as (h/that)^4."""
+        scales = [np.inf]
+        if self.spin.kind == "spinup":
+            scales.append(self.spin.rise_time)
+        elif self.spin.kind == "table":
+            scales.append(np.diff(self.spin.table_t).min())
+        if self.plan.operation != "fixed":
+            scales.append(self.plan.t_end if self.plan.profile == "smooth" else self.plan.t_max)
+        return float(min(scales))
 
     def inputs(self, t, n):
         """omega, omega_dot, d, d_dot, d_ddot at times t in stage(s) n (d = r + l - nL)."""
@@ -108,7 +126,7 @@ def simulate_stream(scenario: Scenario | dict, chunk_points: int = 300):
 
 
 def _step_plan(prep: Prepared):
-    nodes = step_nodes(prep.t_out, prep.breaks, FAST_MAX_STEP_S)
+    nodes = step_nodes(prep.t_out, prep.breaks, prep.max_step)
     stage = prep.plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
     switch_after = np.append(np.diff(stage), 0)
     return nodes, stage, switch_after

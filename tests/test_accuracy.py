@@ -1,0 +1,65 @@
+"""Fast path (Magnus) against the tight reference path (DOP853, rtol 1e-10): issue 3's accuracy bar,
+1e-4 of each peak, for every paper preset and for random scenarios."""
+
+import numpy as np
+import pytest
+
+import wispsim
+
+SIGNALS = ("tip_x", "tip_y", "root_moment")
+
+
+def deviations(scenario):
+    fast = wispsim.simulate(scenario)
+    ref = wispsim.simulate(scenario, method="reference")
+    out = {}
+    for name in SIGNALS:
+        a, b = getattr(fast, name), getattr(ref, name)
+        peak = np.abs(b).max()
+        out[name] = (abs(np.abs(a).max() - peak), np.abs(a - b).max(), peak)
+    return out
+
+
+@pytest.mark.parametrize("name", ["fig1", "fig2", "fig4", "fig5", "fig6"])
+def test_fast_path_matches_reference_on_presets(name):
+    for signal, (peak_error, max_error, peak) in deviations(wispsim.preset(name)).items():
+        assert peak_error <= 1e-4 * peak + 1e-15, (signal, peak_error, peak)
+        assert max_error <= 1e-4 * peak + 1e-15, (signal, max_error, peak)
+
+
+def random_scenarios(count, seed=7):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        op = rng.choice(["extrude", "retract", "fixed"])
+        short, long_ = sorted(rng.uniform(10, 40, size=2) + [0, 5])
+        yield wispsim.Scenario.from_dict({
+            "chain": {"link_length_m": float(rng.uniform(1.5, 4)), "modes": int(rng.choice([2, 4])),
+                      "damping_ratio": float(rng.uniform(0, 0.1)), "exit_offset_m": float(rng.uniform(0, 2))},
+            "spin": {"kind": str(rng.choice(["constant", "spinup"])), "omega_rad_s": list(rng.uniform(-0.03, 0.03, 3)),
+                     "rise_time_s": float(rng.uniform(20, 100))},
+            "deployment": {"operation": str(op), "initial_length_m": float(short if op == "extrude" else long_),
+                           "final_length_m": float(long_ if op == "extrude" else short),
+                           "profile": str(rng.choice(["paper", "smooth"])), "duration_s": float(rng.uniform(100, 300)),
+                           "hold_s": 60.0},
+            "initial_state": str(rng.choice(["rest_undeformed", "steady_spin"])),
+            "output": {"dt_s": float(rng.choice([0.5, 1.0, 2.5]))},
+        })
+
+
+@pytest.mark.parametrize("index,scenario", list(enumerate(random_scenarios(6))))
+def test_fast_path_matches_reference_on_random_scenarios(index, scenario):
+    for signal, (peak_error, max_error, peak) in deviations(scenario).items():
+        assert peak_error <= 1e-4 * peak + 1e-15, (index, signal, peak_error, peak)
+
+
+def test_stream_and_batch_equal_simulate():
+    sc = wispsim.preset("fig2")
+    full = wispsim.simulate(sc)
+    parts = [part for _, part in wispsim.simulate_stream(sc, chunk_points=250)]
+    joined = wispsim.concat_results(parts)
+    assert len(parts) > 3
+    assert np.array_equal(joined.t, full.t)
+    assert np.allclose(joined.root_moment, full.root_moment, rtol=0, atol=1e-12 * full.root_moment.max())
+    batch = wispsim.simulate_batch([sc, {"chain": {"modes": 5}}])
+    assert np.array_equal(batch[0].tip_y, full.tip_y)
+    assert isinstance(batch[1], wispsim.ScenarioError)
