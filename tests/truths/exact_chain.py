@@ -90,6 +90,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
@@ -137,19 +138,19 @@ class ChainParams:
     EJ: float
     r: float = 0.0  # exit offset OR (only the root moment uses it)
 
-    @property
+    @cached_property
     def m(self) -> np.ndarray:
         return masses(self.n, self.L, self.rho)
 
-    @property
+    @cached_property
     def KX(self) -> np.ndarray:
         return spring_moduli(self.n, self.L, self.EI)
 
-    @property
+    @cached_property
     def KY(self) -> np.ndarray:
         return spring_moduli(self.n, self.L, self.EJ)
 
-    @property
+    @cached_property
     def mass_matrix0(self) -> np.ndarray:
         return np.diag(np.concatenate([self.m, self.m]))
 
@@ -173,8 +174,12 @@ class Inputs:
     d_dot: Callable[[float], float]
     d_ddot: Callable[[float], float]
     breakpoints: Sequence[float] = field(default_factory=tuple)
+    all_at_once: Callable | None = None  # optional t -> (w, wd, d, dd, ddd) (one call instead of five)
 
     def at(self, t: float):
+        if self.all_at_once is not None:
+            w, wd, d, dd, ddd = self.all_at_once(t)
+            return np.asarray(w, float).reshape(3), np.asarray(wd, float).reshape(3), float(d), float(dd), float(ddd)
         return (np.asarray(self.omega(t), float).reshape(3), np.asarray(self.omega_dot(t), float).reshape(3),
                 float(self.d(t)), float(self.d_dot(t)), float(self.d_ddot(t)))
 
@@ -188,19 +193,16 @@ class Inputs:
     def from_wispsim(cls, spin_history, deployment_plan, n: int, L: float, r: float):
         """omega from ``wispsim.motion.SpinHistory``; (l, l_dot, l_ddot) from a
         ``wispsim.deployment.plan(...)``; d = r + l - n L (one stage: n fixed)."""
-        def _w(t):
-            return np.asarray(spin_history(np.asarray(float(t)))[0], float).reshape(3)
-
-        def _wd(t):
-            return np.asarray(spin_history(np.asarray(float(t)))[1], float).reshape(3)
-
-        def _kin(t, i):
-            return float(np.asarray(deployment_plan.kinematics(np.asarray([float(t)]))[i])[0])
+        def _all(t):
+            w, wd = spin_history(np.asarray(float(t)))
+            ell, ell_d, ell_dd = (float(np.asarray(v).reshape(-1)[0]) for v in
+                                  deployment_plan.kinematics(np.asarray([float(t)])))
+            return np.asarray(w, float).reshape(3), np.asarray(wd, float).reshape(3), r + ell - n * L, ell_d, ell_dd
 
         bps = [float(b) for b in np.atleast_1d(spin_history.breakpoints)]
         bps.append(float(deployment_plan.t_end))
-        return cls(_w, _wd, lambda t: r + _kin(t, 0) - n * L, lambda t: _kin(t, 1), lambda t: _kin(t, 2),
-                   breakpoints=tuple(bps))
+        return cls(lambda t: _all(t)[0], lambda t: _all(t)[1], lambda t: _all(t)[2], lambda t: _all(t)[3],
+                   lambda t: _all(t)[4], breakpoints=tuple(bps), all_at_once=_all)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -290,7 +292,10 @@ def potential_gradient(ch: ChainParams, U):
 
 
 def _cross(a, b):
-    return np.cross(a, b)
+    """Cross product over the last axis (broadcasting), cheaper than np.cross for tiny arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def _rhs_batch(ch: ChainParams, U, Ud, w, wd, d, dd, ddd):
@@ -300,8 +305,7 @@ def _rhs_batch(ch: ChainParams, U, Ud, w, wd, d, dd, ddd):
     r, rd, Jz, zconv = _kinematics(ch, U, Ud, d, dd)
     W = w[:, None, :]
     Wd = wd[:, None, :]
-    a = 2.0 * _cross(np.broadcast_to(W, r.shape), rd) + _cross(np.broadcast_to(Wd, r.shape), r) \
-        + _cross(np.broadcast_to(W, r.shape), _cross(np.broadcast_to(W, r.shape), r))
+    a = 2.0 * _cross(W, rd) + _cross(Wd, r) + _cross(W, _cross(W, r))
     a[..., 2] += ddd[:, None] + zconv
     gen = np.concatenate([m * a[..., 0], m * a[..., 1]], axis=-1) + np.einsum("bk,bkj->bj", m * a[..., 2], Jz)
     Q = -gen - potential_gradient(ch, U)
@@ -400,7 +404,9 @@ class LinearModel:
 
     def matrices(self, w, wd, d, dd, ddd):
         phi = _basis(w, wd, d, dd, ddd)
-        return (np.tensordot(phi, self._Ju, 1), np.tensordot(phi, self._Jv, 1), phi @ self._a0)
+        N = self._Ju.shape[1]
+        return ((phi @ self._Ju.reshape(phi.size, -1)).reshape(N, N),
+                (phi @ self._Jv.reshape(phi.size, -1)).reshape(N, N), phi @ self._a0)
 
     def uddot(self, u, ud, p):
         Ju, Jv, a0 = self.matrices(*p)
@@ -579,7 +585,7 @@ def _particle_accelerations(ch: ChainParams, U, Ud, Udd, w, wd, d, dd, ddd):
     W = np.broadcast_to(w[:, None, :], r.shape)
     Wd = np.broadcast_to(wd[:, None, :], r.shape)
     rdd = np.stack([Udd[:, :n], Udd[:, n:], np.einsum("bkj,bj->bk", Jz, Udd) + zconv + ddd[:, None]], -1)
-    a = rdd + 2.0 * np.cross(W, rd) + np.cross(Wd, r) + np.cross(W, np.cross(W, r))
+    a = rdd + 2.0 * _cross(W, rd) + _cross(Wd, r) + _cross(W, _cross(W, r))
     return r, a
 
 
@@ -587,7 +593,7 @@ def _moment_batch(ch: ChainParams, U, Ud, Udd, w, wd, d, dd, ddd):
     r, a = _particle_accelerations(ch, U, Ud, Udd, w, wd, d, dd, ddd)
     rR = r.copy()
     rR[..., 2] -= ch.r
-    return np.sum(np.cross(rR, ch.m[None, :, None] * a), axis=1)  # (B, 3)
+    return np.sum(_cross(rR, ch.m[None, :, None] * a), axis=1)  # (B, 3)
 
 
 def root_moment_exact(ch: ChainParams, t, U, Ud, Udd, inputs: Inputs):
