@@ -194,13 +194,6 @@ def test_oversized_upload_is_refused_by_size():
     assert err.value.field == "(file)"
 
 
-KNOWN_BUG = pytest.mark.xfail(strict=True, raises=(OverflowError, ValueError, AssertionError), reason=(
-    "wispsim/scenario.py _check_number: math.isfinite(int) raises OverflowError for ints beyond the float "
-    "range (reachable from JSON: a 400-digit literal parses to int), and repr() of a > 4300-digit int raises "
-    "ValueError. Remove this mark once fixed (strict: an unexpected pass fails)."))
-
-
-@KNOWN_BUG
 @pytest.mark.parametrize("value", BEYOND_FLOAT, ids=["2^1024", "-2^1024", "1e400", "1e4000"])
 @pytest.mark.parametrize("dotted", ["deployment.final_length_m", "chain.modes", "spin.omega_rad_s",
                                     "chain.damping_ratio", "deployment.duration_s"])
@@ -213,15 +206,12 @@ def test_huge_python_ints_name_the_field(dotted, value):
     assert err.value.field.startswith(dotted)
 
 
-@KNOWN_BUG
 def test_huge_int_literal_in_a_json_upload():
     with pytest.raises(ScenarioError) as err:
         Scenario.from_json('{"deployment": {"final_length_m": 1' + "0" * 400 + "}}")
     assert err.value.field == "deployment.final_length_m"
 
 
-@pytest.mark.xfail(strict=True, reason="wispsim/scenario.py from_dict: a top-level key \"\" matches the "
-                   "FIELDS[''] section name and is silently ignored instead of reported as an unknown field")
 def test_empty_top_level_key_is_an_unknown_field():
     with pytest.raises(ScenarioError) as err:
         Scenario.from_dict({"": {"anything": 1}})

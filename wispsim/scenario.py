@@ -120,6 +120,15 @@ def _fmt_range(spec: Field) -> str:
     return " and ".join(p for p in (lo, hi) if p)
 
 
+def _show(v) -> str:
+    """repr of a user value, short (messages must not echo megabytes, nor fail on 5000-digit ints)."""
+    try:
+        text = repr(v)
+    except ValueError:
+        return "<an integer with thousands of digits>"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -129,19 +138,24 @@ def _check_number(path: str, v, spec: Field, errors, integer=False):
         if isinstance(v, float) and v.is_integer():
             v = int(v)
         if not isinstance(v, int) or isinstance(v, bool):
-            errors.append((path, f"value {v!r} is not an integer (allowed {_fmt_range(spec)})"))
+            errors.append((path, f"value {_show(v)} is not an integer (allowed {_fmt_range(spec)})"))
             return None
     elif not _is_number(v):
-        errors.append((path, f"value {v!r} is not a number"))
+        errors.append((path, f"value {_show(v)} is not a number"))
         return None
-    if not math.isfinite(v):
-        errors.append((path, f"value {v!r} is not finite"))
+    try:
+        finite = math.isfinite(v)
+    except OverflowError:  # an int beyond the float range
+        errors.append((path, f"value {_show(v)} is out of range (allowed {_fmt_range(spec)})"))
+        return None
+    if not finite:
+        errors.append((path, f"value {_show(v)} is not finite"))
         return None
     bad_lo = spec.lo is not None and (v <= spec.lo if spec.lo_open else v < spec.lo)
     bad_hi = spec.hi is not None and v > spec.hi
     if bad_lo or bad_hi:
         unit = f" {spec.unit}" if spec.unit else ""
-        errors.append((path, f"value {v!r}{unit} is out of range (allowed {_fmt_range(spec)}{unit})"))
+        errors.append((path, f"value {_show(v)}{unit} is out of range (allowed {_fmt_range(spec)}{unit})"))
         return None
     return int(v) if integer else float(v)
 
@@ -150,12 +164,12 @@ def _parse_field(path: str, v, spec: Field, errors):
     k = spec.kind
     if k == "str":
         if not isinstance(v, str) or len(v) > 2000:
-            errors.append((path, f"value {v!r} is not a string of at most 2000 characters"))
+            errors.append((path, f"value {_show(v)} is not a string of at most 2000 characters"))
             return None
         return v
     if k == "choice":
         if v not in spec.choices:
-            errors.append((path, f"value {v!r} is not one of {', '.join(spec.choices)}"))
+            errors.append((path, f"value {_show(v)} is not one of {', '.join(spec.choices)}"))
             return None
         return v
     if k == "float":
@@ -166,7 +180,7 @@ def _parse_field(path: str, v, spec: Field, errors):
         return _check_number(path, v, spec, errors, integer=True)
     if k == "vector3":
         if not isinstance(v, (list, tuple)) or len(v) != 3:
-            errors.append((path, f"value {v!r} is not a list of 3 numbers"))
+            errors.append((path, f"value {_show(v)} is not a list of 3 numbers"))
             return None
         out = [_check_number(f"{path}[{i}]", c, spec, errors) for i, c in enumerate(v)]
         return None if any(c is None for c in out) else out
@@ -210,8 +224,8 @@ class Scenario:
         errors: list[tuple[str, str]] = []
         out = cls.defaults()
         for key in raw:
-            if key not in FIELDS[""] and key not in FIELDS:
-                errors.append((str(key), f"unknown field (known: {', '.join(list(FIELDS[''])+[s for s in FIELDS if s])})"))
+            if key == "" or (key not in FIELDS[""] and key not in FIELDS):
+                errors.append((str(key) or "(scenario)", f"unknown field {_show(key)} (known: {', '.join(list(FIELDS[''])+[s for s in FIELDS if s])})"))
         for section, fields in FIELDS.items():
             if section == "":
                 src, dst, prefix = raw, out, ""
@@ -336,8 +350,8 @@ def _cross_field_rules(s: dict, errors: list) -> None:
     if isinstance(chain["damping_ratio"], list) and len(chain["damping_ratio"]) != chain["modes"]:
         errors.append(("chain.damping_ratio", f"list of {len(chain['damping_ratio'])} values; "
                        f"need one value or chain.modes = {chain['modes']} values"))
-    if spin["kind"] == "table":
-        _check_spin_table(spin, errors)
+    if spin["kind"] == "table" or spin["table_t_s"] or spin["table_omega_rad_s"]:
+        _check_spin_table(spin, errors)  # stored tables are checked even when unused: nothing invalid is kept
     if errors:
         return
     try:
@@ -353,8 +367,9 @@ def _cross_field_rules(s: dict, errors: list) -> None:
                        f"at its shortest stage (n = {p.n_min} links at {p.min_length:g} m with L = "
                        f"{chain['link_length_m']:g} m); allowed 2..{2 * p.n_min}"))
     total = p.t_end + dep["hold_s"]
-    if total <= 0:
-        errors.append(("deployment.hold_s", "the run has zero length: give a hold time > 0"))
+    if total < s["output"]["dt_s"]:
+        errors.append(("deployment.hold_s", f"the run lasts {total:g} s, less than one output step "
+                       f"(output.dt_s = {s['output']['dt_s']:g} s): give a longer hold time"))
     if total > MAX_SIM_TIME_S:
         errors.append(("deployment.hold_s", f"simulated time {total:g} s is over the {MAX_SIM_TIME_S:g} s cap"))
     points = total / s["output"]["dt_s"]
