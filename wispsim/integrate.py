@@ -141,7 +141,7 @@ def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
     return states
 
 
-def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=1e-13):
+def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=1e-13, method="DOP853"):
     """Reference path: DOP853 per stage. ``segments``: list of (t_start, t_end, n, switch_at_end).
 
     Returns states at t_out (after a switch at a coinciding time, as the fast path does).
@@ -157,7 +157,7 @@ def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=
         mask = (t_out >= ta) & (t_out <= tb_)
         if tb_ > ta:
             eval_t = np.union1d(t_out[mask], [tb_])
-            sol = solve_ivp(rhs, (ta, tb_), y, method="DOP853", rtol=rtol, atol=atol, t_eval=eval_t)
+            sol = solve_ivp(rhs, (ta, tb_), y, method=method, rtol=rtol, atol=atol, t_eval=eval_t)
             if sol.status != 0 or not np.all(np.isfinite(sol.y)):
                 raise DivergenceError(f"reference integration failed in stage n = {n} ({ta:.6g}..{tb_:.6g} s): {sol.message}")
             out[mask, : 2 * nu] = sol.y.T[np.searchsorted(eval_t, t_out[mask])]

@@ -152,13 +152,13 @@ def _fast_windows(prep: Prepared, chunk_points: int | None):
         yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
 
 
-def _reference(prep: Prepared) -> Result:
+def _reference(prep: Prepared, **solver) -> Result:
     plan = prep.plan
     edges = np.concatenate([[0.0], plan.switch_times, [prep.total]])
     step = 1 if plan.operation == "extrude" else -1
     segments = [(edges[i], edges[i + 1], plan.n_initial + step * i, step if i < len(edges) - 2 else 0)
                 for i in range(len(edges) - 1)]
-    states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out)
+    states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out, **solver)
     nu = prep.tb.nu
     return outputs(prep, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
 

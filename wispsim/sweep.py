@@ -34,10 +34,11 @@ import json
 import math
 import os
 import sys
+import types
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -63,10 +64,6 @@ METRIC_COLUMNS = ("peak_tip_x_m", "peak_tip_y_m", "peak_tip_deflection_m", "peak
 RESULT_COLUMNS = METRIC_COLUMNS + ("linear_valid", "deployment_duration_s", "status", "error")
 SPEC_KEYS = ("base", "set", "axes", "mode", "samples", "seed", "name", "description")
 AXIS_KEYS = ("field", "values", "range", "count", "scale")
-
-
-class SweepCancelled(Exception):
-    """Raised inside ``sweep`` when the progress callback asks to stop; not seen by callers."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -180,13 +177,14 @@ class SweepSpec:
         if self.mode == "random":
             return {f: self._samples[f][row] for f in self.fields}
         out = {}
-        for axis, values in zip(reversed(self.axes), reversed(self._grid)):
+        for axis, values in zip(reversed(self.axes), reversed(self.grid)):
             row, i = divmod(row, len(values))
             out[axis.field] = values[i]
         return {f: out[f] for f in self.fields}
 
     @property
-    def _grid(self) -> list[list]:
+    def grid(self) -> list[list]:
+        """Grid mode: the values of each axis, in axis order."""
         return self._samples["__grid__"]
 
     def scenario(self, row: int) -> Scenario:
@@ -704,7 +702,7 @@ def _choose_backend(n_todo: int, scheduler, workers):
 # --------------------------------------------------------------------------------------------
 def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bool = False,
           progress: Callable[[int, int], Any] | None = None, cap: int = MAX_SWEEP_ROWS,
-          chunk_size: int | None = None):
+          chunk_size: int | None = None, on_chunk: Callable[[list[dict]], Any] | None = None):
     """Run a sweep; return a pandas DataFrame, one row per scenario, sorted by ``row``.
 
     spec: a dict (the JSON spec), a path to a spec file, or a SweepSpec.
@@ -717,11 +715,12 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
         early (the DataFrame then holds the rows finished so far).
     cap: the largest number of rows accepted.
     chunk_size: scenarios per chunk (default: ~1 % of the sweep in-process, ~1/4 per worker on Dask).
+    on_chunk: ``on_chunk(records)`` with each finished chunk's row records (dicts keyed by column), in
+        the calling thread, before ``progress`` (live views).
 
     ``df.attrs``: spec_hash, rows_total, rows_resumed, rows_run, rows_not_run (chunks whose Dask task
     failed or that were stopped; they are not written, so a resume runs them).
     """
-    import pandas as pd
 
     spec = load_spec(spec, cap=cap)
     sink, done = (None, {}) if out is None else _open_sink(out, spec, resume)
@@ -754,6 +753,8 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
                 if sink is not None:
                     sink.write(result)
                 records.update((rec["row"], rec) for rec in result)
+                if on_chunk is not None:
+                    on_chunk(result)
                 if progress is not None and progress(len(records), total) is False:
                     stopped = True
                     break
@@ -843,3 +844,13 @@ def envelope_grid(df, x_field: str, y_field: str, column: str):
 
 __all__ = ["sweep", "parse_spec", "load_spec", "SweepSpec", "Axis", "build_scenario", "run_chunk",
            "run_sweep_cli", "PSEUDO_FIELDS", "MAX_SWEEP_ROWS", "envelope_grid", "known_fields"]
+
+
+class _CallableModule(types.ModuleType):
+    """``wispsim.sweep`` is this module and also callable: ``wispsim.sweep(spec, ...)`` is ``sweep(spec, ...)``."""
+
+    def __call__(self, *args, **kwargs):
+        return sweep(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
