@@ -6,6 +6,7 @@ The Dask tests start a LocalCluster of 2 single-threaded worker processes once f
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 
@@ -14,9 +15,10 @@ import pandas as pd
 import pytest
 
 import wispsim
-import wispsim.sweep as sw
 from wispsim.cli import main
 from wispsim.scenario import ScenarioError
+
+sw = importlib.import_module("wispsim.sweep")  # the module, even if wispsim/__init__ binds the name to the function
 
 DEG = math.pi / 180
 

@@ -1,0 +1,136 @@
+"""The Sweep view's logic without a browser: spec from the widgets, cells, contour, click -> scenario."""
+
+from __future__ import annotations
+
+import asyncio
+import importlib
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+import wispsim
+from wispsim import ScenarioError
+
+APP = Path(__file__).resolve().parents[1] / "app"
+if str(APP) not in sys.path:
+    sys.path.insert(0, str(APP))
+
+sweep_view = pytest.importorskip("sweep_view")
+sw = importlib.import_module("wispsim.sweep")
+
+
+def short_fig1():
+    return wispsim.preset("fig1").with_overrides({"deployment.hold_s": 60.0})
+
+
+def small_view(selected, nx=3, ny=2):
+    view = sweep_view.sweep_panel(selected.append, short_fig1)
+    view.x_n.value, view.y_n.value = nx, ny
+    return view
+
+
+def test_defaults_are_duration_by_spin_rate_for_fig1():
+    view = sweep_view.sweep_panel(lambda s: None)
+    assert view.x_axis.value == "Deployment duration" and view.y_axis.value == "Spin rate |ω|"
+    # fig1 uses the paper profile, which cannot last longer than t_max_s = 1500 s
+    assert (view.x_lo.value, view.x_hi.value) == (600.0, 1500.0)
+    assert (view.y_lo.value, view.y_hi.value) == (0.25, 2.0)
+    assert view.x_n.value == view.y_n.value == 8
+    spec = view.make_spec()
+    assert spec.fields == ["deployment.duration_s", "spin.rate_deg_s"] and spec.n_rows == 64
+    smooth = sweep_view.sweep_panel(lambda s: None, lambda: wispsim.preset("fig1").with_overrides(
+        {"deployment.profile": "smooth"}))
+    assert (smooth.x_lo.value, smooth.x_hi.value) == (600.0, 2000.0)
+    view.y_axis.value = "Spin-axis tilt ω₃/|ω|"  # choosing an axis loads its default range
+    assert (view.y_lo.value, view.y_hi.value) == (0.0, 0.5) and view.y_lo.label == "from"
+
+
+def test_run_fills_the_maps_and_a_click_selects_that_scenario():
+    selected = []
+    view = small_view(selected)
+    spec = view.run_blocking()
+    data = view.source.data
+    assert len(data["row"]) == 6 and all(s == "ok" for s in data["status"])
+    assert view.progress.value == 100 and "6 / 6 scenarios" in view.status.object
+    df = sw.sweep(spec, workers=0)
+    assert list(data["ratio"]) == list(df["root_moment_ratio"])
+    assert list(data["deflection"]) == list(df["peak_tip_deflection_m"])
+    # cells tile the plane: neighbours share edges; x is the first axis
+    assert data["right"][0] == pytest.approx(data["left"][2]) and data["x"][0] < data["x"][2]
+    assert data["top"][0] == pytest.approx(data["bottom"][1])
+    view.select_row(4)
+    assert selected == [spec.scenario(4)]
+    ov = spec.overrides(4)
+    assert selected[0].deployment["duration_s"] == ov["deployment.duration_s"]
+    assert math.hypot(*selected[0].spin["omega_rad_s"]) == pytest.approx(ov["spin.rate_deg_s"] * math.pi / 180)
+
+
+def test_contour_of_ratio_one_and_failed_cells():
+    # allowable swept over 5..50 N m: the 1.0 contour of M/allowable crosses the grid
+    selected = []
+    view = small_view(selected, nx=3, ny=3)
+    view.y_axis.value = "Allowable root moment"
+    view.y_lo.value, view.y_hi.value = 5.0, 60.0
+    view.run_blocking()
+    data = view.source.data
+    assert min(data["ratio"]) < 1.0 < max(data["ratio"])
+    assert view.contour.data["xs"] and len(view.contour.data["xs"][0]) >= 2
+    assert "over the allowable" in view.status.object
+    # a failing cell: durations past t_max_s are refused by the validator -> grey cell with the error
+    view.x_hi.value = 1800.0
+    view.y_axis.value = "Spin rate |ω|"
+    view.run_blocking()
+    data = view.source.data
+    bad = [i for i, s in enumerate(data["status"]) if s == "error"]
+    assert bad and all(math.isnan(data["ratio"][i]) for i in bad)
+    assert "deployment.duration_s" in data["error"][bad[0]] and "failed" in view.status.object
+    n = len(selected)
+    view.select_row(int(data["row"][bad[0]]))  # clicking an invalid cell selects nothing
+    assert len(selected) == n and "not a valid scenario" in view.status.object
+
+
+def test_bad_inputs_and_the_cap_are_reported_not_raised():
+    view = small_view([])
+    view.y_axis.value = view.x_axis.value
+    with pytest.raises(ScenarioError, match="two different axes"):
+        view.make_spec()
+    asyncio.run(view._on_run_click())  # the button handler shows the error instead
+    assert "Cannot run" in view.status.object and not view.running
+    view.y_axis.value = "Spin rate |ω|"
+    view.x_n.value = view.y_n.value = 50
+    spec = view.make_spec()
+    assert spec.n_rows == 2500 == sweep_view.MAX_ROWS
+    view.x_lo.value = -5.0  # a scenario value the validator refuses: failed rows, not an exception
+    view.x_n.value, view.y_n.value = 2, 1
+    view.run_blocking()
+    assert view.source.data["status"][0] == "error"
+
+
+def test_async_run_updates_progress_and_can_be_stopped(monkeypatch):
+    import time
+
+    real_chunk = sw.run_chunk
+
+    def slow_chunk(base, items):  # 0.1 s per one-row chunk, so the 0.25 s poll sees it part-way
+        time.sleep(0.1)
+        return real_chunk(base, items)
+
+    monkeypatch.setattr(sw, "run_chunk", slow_chunk)
+    view = small_view([], nx=4, ny=3)
+    seen = []
+    real_refresh = view.refresh
+
+    def refresh():
+        real_refresh()
+        seen.append(view.progress.value)
+        if view.done >= 2:
+            view.stop()
+
+    view.refresh = refresh
+    asyncio.run(view._on_run_click())
+    assert not view.running and view.run_button.disabled is False
+    assert seen[-1] < 100 and "stopped" in view.status.object  # stopped part-way
+    assert 0 < sum(s == "ok" for s in view.source.data["status"]) < 12
+    assert view.__panel__() is view.__panel__()  # one layout per view
