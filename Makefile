@@ -28,7 +28,7 @@ bench: venv
 	$(BIN)/python benchmarks/bench_solver.py
 
 docs: venv
-	$(BIN)/python -m wispsim.scenario > docs/scenario.md
+	$(BIN)/python -c "from wispsim.scenario import scenario_docs_markdown as m; print(m(), end='')" > docs/scenario.md
 	$(BIN)/python benchmarks/validation_report.py
 
 clean:

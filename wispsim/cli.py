@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .presets import PRESETS, preset
+from .integrate import SimulationError
 from .scenario import Scenario, ScenarioError
 
 
@@ -134,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError, OSError) as exc:
         print(f"wispsim: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationError as exc:
+        print(f"wispsim: simulation failed: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

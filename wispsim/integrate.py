@@ -25,7 +25,11 @@ FAST_MAX_STEP_S = 1.0
 GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 
 
-class DivergenceError(RuntimeError):
+class SimulationError(RuntimeError):
+    """A valid scenario whose integration failed (diverged, singular equilibrium)."""
+
+
+class DivergenceError(SimulationError):
     """The integration produced non-finite numbers."""
 
 
@@ -98,14 +102,19 @@ def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step: float) -> np.nda
 def step_exponentials(A1, A2, h, chunk=1024):
     """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps.
 
-    Worked in chunks that stay in cache (large stacks of small matrices are memory-bound).
+    Runs of identical exponents (a held length under constant spin) are exponentiated once; the rest
+    is worked in chunks that stay in cache (large stacks of small matrices are memory-bound).
     """
-    out = np.empty_like(A1)
-    for a in range(0, len(h), chunk):
-        b = min(a + chunk, len(h))
-        X, Y, hh = A1[a:b], A2[a:b], h[a:b, None, None]
-        out[a:b] = expm_batch(0.5 * hh * (X + Y) + (math.sqrt(3) / 12) * hh**2 * (Y @ X - X @ Y))
-    return out
+    hh = h[:, None, None]
+    X = 0.5 * hh * (A1 + A2) + (math.sqrt(3) / 12) * hh**2 * (A2 @ A1 - A1 @ A2)
+    new_run = np.ones(len(h), bool)
+    new_run[1:] = np.any(X[1:] != X[:-1], axis=(1, 2))
+    starts = np.nonzero(new_run)[0]
+    distinct = X[starts]
+    E = np.empty_like(distinct)
+    for a in range(0, len(starts), chunk):
+        E[a : a + chunk] = expm_batch(distinct[a : a + chunk])
+    return E[np.cumsum(new_run) - 1]
 
 
 def apply_switches(tb, E, stage, switch_after):

@@ -8,15 +8,11 @@ import numpy as np
 
 from .deployment import plan as deployment_plan
 from .equations import modal_acceleration, root_moment, system_matrices
-from .integrate import FAST_MAX_STEP_S, integrate_magnus, integrate_reference, step_nodes
+from .integrate import FAST_MAX_STEP_S, SimulationError, integrate_magnus, integrate_reference, step_nodes
 from .modal import tables
 from .motion import SpinHistory
 from .result import Result
 from .scenario import Scenario
-
-
-class SimulationError(RuntimeError):
-    """A valid scenario whose integration failed (diverged, singular equilibrium)."""
 
 
 def output_times(total: float, dt: float) -> np.ndarray:
