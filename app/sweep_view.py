@@ -45,7 +45,7 @@ AXES: dict[str, tuple[str, float, float, str]] = {
     "Damping ratio ζ": ("chain.damping_ratio", 0.01, 0.2, ""),
     "Link length L": ("chain.link_length_m", 2.5, 10.0, "m"),
     "Final length": ("deployment.final_length_m", 50.0, 200.0, "m"),
-    "Allowable root moment": ("boom.allowable_root_moment_Nm", 50.0, 200.0, "N m"),
+    "Allowable root moment": ("boom.allowable_root_moment_Nm", 5.0, 60.0, "N m"),
 }
 LABEL_OF = {v[0]: k for k, v in AXES.items()}
 DEFAULT_X, DEFAULT_Y = "Deployment duration", "Spin rate |ω|"

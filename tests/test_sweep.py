@@ -228,3 +228,11 @@ def test_example_spec_parses_and_its_first_rows_run():
     assert spec.fields == ["deployment.duration_s", "spin.rate_deg_s"] and spec.n_rows == 64
     for r in (0, spec.n_rows - 1):
         wispsim.simulate(spec.scenario(r))
+
+
+def test_the_module_is_callable_as_wispsim_sweep():
+    assert callable(sw) and sw.sweep is not None
+    pd.testing.assert_frame_equal(sw({"base": "fig1", "set": {"deployment.hold_s": 60.0},
+                                      "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0),
+                                  sw.sweep({"base": "fig1", "set": {"deployment.hold_s": 60.0},
+                                            "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0))
