@@ -236,3 +236,12 @@ def test_the_module_is_callable_as_wispsim_sweep():
                                       "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0),
                                   sw.sweep({"base": "fig1", "set": {"deployment.hold_s": 60.0},
                                             "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0))
+
+
+def test_the_callable_module_still_pickles_by_reference():
+    import pickle
+
+    import cloudpickle
+
+    assert pickle.loads(pickle.dumps(sw)) is sw
+    assert cloudpickle.loads(cloudpickle.dumps(lambda: sw.MAX_SWEEP_ROWS))() == sw.MAX_SWEEP_ROWS

@@ -26,6 +26,7 @@ has ``wispsim`` installed), so the per-task overhead is paid once per chunk.
 from __future__ import annotations
 
 import copy
+import copyreg
 import csv
 import hashlib
 import io
@@ -853,4 +854,11 @@ class _CallableModule(types.ModuleType):
         return sweep(*args, **kwargs)
 
 
+def _reduce_module(module):  # pickled by reference, like any module (cloudpickle dispatches on exact type)
+    import importlib
+
+    return importlib.import_module, (module.__name__,)
+
+
+copyreg.pickle(_CallableModule, _reduce_module)
 sys.modules[__name__].__class__ = _CallableModule
