@@ -58,6 +58,8 @@ def test_dask_results_equal_inprocess_exactly(cluster):
     one = wispsim.simulate(sw.parse_spec(GRID).scenario(3)).summary
     assert local.loc[3, "peak_root_moment_Nm"] == one["peak_root_moment_Nm"]
     assert local.loc[3, "root_moment_ratio"] == one["root_moment_ratio"]
+    xs, ys, Z = sw.envelope_grid(local, "deployment.duration_s", "spin.rate_deg_s", "root_moment_ratio")
+    assert list(xs) == [700.0, 1000.0, 1300.0] and list(ys) == [0.5, 1.5] and Z[1, 1] == one["root_moment_ratio"]
 
 
 def test_failing_scenarios_are_rows_not_crashes_on_both_back_ends(cluster):

@@ -522,7 +522,7 @@ class CsvSink(_Sink):
             if "spec_hash" not in header or "row" not in header:
                 raise ValueError(f"--out {str(self.path)!r} is not a wispsim sweep table (no row/spec_hash columns)")
             if header != self.columns:
-                self._refuse("with other columns")
+                self._refuse("unknown: other columns")
             for line in reader:
                 if len(line) != len(header):
                     continue
@@ -812,6 +812,13 @@ def run_sweep_cli(args) -> int:
     try:
         df = sweep(spec, scheduler=args.scheduler, workers=args.workers, out=args.out, resume=args.resume,
                    progress=progress)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+            bar = None
+        print(f"wispsim: interrupted; the finished rows are in {args.out}: rerun with --resume to continue",
+              file=sys.stderr)
+        return 130
     finally:
         if bar is not None:
             bar.close()
