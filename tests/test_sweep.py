@@ -29,7 +29,7 @@ GRID = {"base": "fig1", "set": {"deployment.hold_s": 60.0},
 
 # Row 0 runs; row 1 is valid but diverges in simulation (axial spin beyond the first bending
 # frequency of a soft boom: non-finite state); row 2 is rejected by the validator (|w3| > 0.5 rad/s).
-FAILING = {"base": "fig1", "set": {"boom.EI_Nm2": 100.0, "deployment.hold_s": 60000.0, "output.dt_s": 10.0},
+FAILING = {"base": "fig1", "set": {"boom.EI_Nm2": 100.0, "deployment.hold_s": 45000.0, "output.dt_s": 10.0},
            "axes": [{"field": "spin.omega_rad_s", "values": [[DEG, 0, 0], [1e-3, 0, 0.5], [1e-3, 0, 0.6]]}]}
 
 
@@ -82,6 +82,12 @@ def test_cli_on_dask_scheduler_writes_parquet_and_resumes(cluster, tmp_path):
     parts = sorted(p.name for p in out.glob("part-*.parquet"))
     assert main(["sweep", spec, "--out", str(out), "--scheduler", cluster.scheduler_address, "--resume"]) == 0
     assert sorted(p.name for p in out.glob("part-*.parquet")) == parts  # nothing re-run, nothing written
+
+
+def test_workers_starts_its_own_local_cluster():
+    spec = {"base": "fig1", "set": {"deployment.hold_s": 60.0},
+            "axes": [{"field": "spin.tilt", "values": [0.0, 0.3]}]}
+    pd.testing.assert_frame_equal(sw.sweep(spec, workers=1), sw.sweep(spec, workers=0), check_exact=True)
 
 
 # --- resume -------------------------------------------------------------------------------------
