@@ -55,33 +55,42 @@ def main() -> None:
 
     t_start, cluster = timed(lambda: LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                                                   dashboard_address=None))
-    rows = []
+
+    def cpu(client):  # CPU seconds so far: this process (client and scheduler) + all workers
+        return time.process_time() + sum(client.run(time.process_time).values())
+
     with cluster, Client(cluster) as client:
         client.run(lambda: sw.run_chunk(spec.base, [(0, spec.overrides(0))]))  # warm the workers
         # Per-task overhead: round trips of empty chunks (scheduler + serialisation + worker, no work).
         k = 200
         t_empty, _ = timed(lambda: client.gather([client.submit(sw.run_chunk, spec.base, [], pure=False)
                                                   for _ in range(k)]))
+        c0 = cpu(client)
         t_dask, df_dask = timed(lambda: sw.sweep(spec, scheduler=client))
+        c1 = cpu(client)
         t_dask1, df_dask1 = timed(lambda: sw.sweep(spec, scheduler=client, chunk_size=1))
+        c2 = cpu(client)
     exact = df_dask.equals(df_in) and df_dask1.equals(df_in)
     default_chunk = max(1, min(sw.MAX_CHUNK, math.ceil(n / (4 * args.workers))))
 
     w = args.workers
-    rows.append(("in-process, 1 core", f"{n / t_in:8.1f}", f"{t_in:7.2f}", "-", "-"))
-    for label, t in ((f"Dask {w} workers, chunks of {default_chunk}", t_dask), (f"Dask {w} workers, chunks of 1", t_dask1)):
-        per_scn = (t * w - t_in) / n  # worker-seconds beyond the in-process compute, per scenario
-        rows.append((label, f"{n / t:8.1f}", f"{t:7.2f}", f"{per_scn * 1e3:7.2f}", f"{t_in / (t * w):6.0%}"))
-    print(f"\nsweep benchmark: {n} Fig. 1 scenarios, {os.cpu_count()} cores, BLAS 1 thread; results identical: {exact}")
-    print(f"{'back end':<34} {'scen/s':>8} {'wall s':>7} {'ovh ms/scen':>11} {'effic.':>6}")
-    for r in rows:
-        print(f"{r[0]:<34} {r[1]:>8} {r[2]:>7} {r[3]:>11} {r[4]:>6}")
-    print(f"\nin-process per scenario:               {t_in / n * 1e3:7.2f} ms wall, {cpu_in / n * 1e3:.2f} ms CPU"
-          + ("  (wall >> CPU: the machine is busy; figures are not representative)" if t_in > 1.3 * cpu_in else ""))
-    print(f"LocalCluster start ({w} workers):       {t_start:7.2f} s (not in the figures above)")
-    print(f"Dask per-task overhead (empty chunks): {t_empty / k * 1e3:7.2f} ms per task, {k} tasks, throughput")
-    print("ovh ms/scen = (wall x workers - in-process wall) / scenarios; effic. = in-process wall / (wall x workers)")
-
+    rows = [("in-process, 1 core", n / t_in, t_in, cpu_in, None)]
+    rows.append((f"Dask {w} workers, chunks of {default_chunk}", n / t_dask, t_dask, c1 - c0, t_dask))
+    rows.append((f"Dask {w} workers, chunks of 1", n / t_dask1, t_dask1, c2 - c1, t_dask1))
+    print(f"\nsweep benchmark: {n} Fig. 1 scenarios, {os.cpu_count()} cores, BLAS 1 thread; "
+          f"Dask results identical to in-process: {exact}")
+    print(f"{'back end':<32} {'scen/s':>7} {'wall s':>7} {'CPU ms/scen':>11} {'CPU ovh ms/scen':>15} {'wall ovh ms/scen':>16}")
+    for label, rate, wall, cpu_s, t in rows:
+        cpu_ovh = "-" if t is None else f"{(cpu_s - cpu_in) / n * 1e3:.2f}"
+        wall_ovh = "-" if t is None else f"{(t * w - t_in) / n * 1e3:.2f}"
+        print(f"{label:<32} {rate:7.1f} {wall:7.2f} {cpu_s / n * 1e3:11.2f} {cpu_ovh:>15} {wall_ovh:>16}")
+    busy = t_in > 1.3 * cpu_in
+    print(f"\nin-process per scenario: {t_in / n * 1e3:.2f} ms wall, {cpu_in / n * 1e3:.2f} ms CPU"
+          + ("  (wall >> CPU: the machine is busy, wall-clock figures are not representative)" if busy else ""))
+    print(f"LocalCluster start ({w} workers): {t_start:.2f} s (not in the figures above)")
+    print(f"Dask per-task overhead: {t_empty / k * 1e3:.2f} ms per task (throughput of {k} empty chunks)")
+    print("CPU ovh = (CPU of client + scheduler + workers - in-process CPU) / scenarios;"
+          " wall ovh = (wall x workers - in-process wall) / scenarios")
 
 if __name__ == "__main__":
     main()
