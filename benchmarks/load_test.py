@@ -1,0 +1,467 @@
+"""Load test: many concurrent dashboard sessions against ONE `panel serve app` process (issue 6).
+
+    .venv/bin/python benchmarks/load_test.py                      # 20 sessions for 60 s
+    .venv/bin/python benchmarks/load_test.py --sessions 30 --duration 120 --json out.json
+
+What it does, all on the loopback interface and bounded in count and time:
+
+1. starts `panel serve app` on 127.0.0.1 (a free port) in its own process group, with small
+   `--check-unused-sessions` / `--unused-session-lifetime` so closed sessions are discarded quickly,
+   and waits for `/liveness`;
+2. opens N sessions with `bokeh.client.pull_session` (each builds the app, as a browser tab would);
+3. in every session, repeatedly sets the ω1 value (the slider's number box, as a user typing a
+   value) and measures the update latency: from setting the value until the summary in that
+   session's document changes. Each session stops after --duration seconds or --max-updates
+   updates; one update may take at most --update-timeout seconds (else it counts as an error);
+4. counts errors: exceptions and lost connections in the clients, update time-outs, the app's error
+   banner ("alert-danger") appearing, and ERROR/Traceback lines in the server's log;
+5. reports p50/p95/max latency, updates, errors and the server's RSS (the process and its
+   children): idle, with the sessions open, at the end of the load, peak, and after the sessions
+   were closed and the server had discarded them (it logs its session count once a second);
+6. stops the server (SIGTERM to its group, SIGKILL after 10 s).
+
+Exit code 0 when there were no errors. `tests/test_load.py` (marked slow) runs it for ~15 s.
+
+Finding the widgets: by stable hooks on the Bokeh models, a tag or CSS class the app sets
+(ω1 slider: tag "omega1" or class "ws-w-omega1_deg_s"; summary pane: tag "summary" or class
+"ws-summary"); failing that, by structure (the Row holding the "ω₁ (deg/s)" label and its number
+box, and the HTML pane holding the summary cards).
+
+Driving a slider from bokeh.client: the client sets the number box's `value` and, as the browser
+does when an edit is committed, its `value_throttled` (readonly on the Python side, so it is set
+through the property descriptor); the app reacts to `value_throttled`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import pkgutil
+import re
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MIB = 1024 * 1024
+
+
+# ------------------------------------------------------------------------------------------------
+# The server
+# ------------------------------------------------------------------------------------------------
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """One `panel serve app` process on 127.0.0.1, in its own process group."""
+
+    def __init__(self, port: int, check_ms: int, lifetime_ms: int, num_threads: int, workdir: Path,
+                 app: Path = ROOT / "app"):
+        self.port = port
+        self.app_name = app.name
+        self.url = f"http://127.0.0.1:{port}"
+        self.log_path = workdir / "server.log"
+        panel = Path(sys.executable).with_name("panel")
+        cmd = [str(panel), "serve", str(app.relative_to(ROOT)) if app.is_relative_to(ROOT) else str(app), "--address", "127.0.0.1", "--port", str(port),
+               "--allow-websocket-origin", f"127.0.0.1:{port}", "--liveness",
+               "--check-unused-sessions", str(check_ms), "--unused-session-lifetime", str(lifetime_ms),
+               "--stats-log-frequency", "1000", "--log-level", "debug"]
+        if num_threads > 0:
+            cmd += ["--num-threads", str(num_threads)]
+        # a throw-away library; the modal-table cache stays the user's (content-addressed, atomic writes)
+        env = dict(os.environ, WISPSIM_LIBRARY=str(workdir / "library.sqlite3"), BOKEH_RESOURCES="server")
+        self.cmd = cmd
+        self._log = open(self.log_path, "w")
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"server exited with {self.proc.returncode}:\n{self.log_text()[-3000:]}")
+            try:
+                with urllib.request.urlopen(self.url + "/liveness", timeout=2) as r:
+                    if r.status == 200:
+                        return
+            except OSError:
+                pass
+            time.sleep(0.25)
+        raise TimeoutError("server did not answer /liveness")
+
+    def rss(self) -> int:
+        import psutil
+
+        try:
+            p = psutil.Process(self.proc.pid)
+            procs = [p, *p.children(recursive=True)]
+            return sum(q.memory_info().rss for q in procs if q.is_running())
+        except psutil.NoSuchProcess:
+            return 0
+
+    def log_text(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def session_count(self, since: int = 0) -> int | None:
+        """The last '/app has N sessions with M unused' line of the server's stats log (after ``since``)."""
+        found = re.findall(rf"/{self.app_name} has (\d+) sessions with (\d+) unused", self.log_text()[since:])
+        return int(found[-1][0]) if found else None
+
+    def error_lines(self) -> list[str]:
+        return [ln for ln in self.log_text().splitlines()
+                if re.search(r"\bERROR\b|Traceback|Exception in callback|Task exception", ln)]
+
+    def stop(self) -> int | None:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+            except ProcessLookupError:
+                pass
+        try:  # anything left in the group (worker processes)
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        self._log.close()
+        return self.proc.returncode
+
+
+# ------------------------------------------------------------------------------------------------
+# The clients
+# ------------------------------------------------------------------------------------------------
+def import_panel_models() -> None:
+    """bokeh.client must know Panel's (and its extensions') model classes to read the document."""
+    import panel  # noqa: F401
+    import panel.models
+
+    for mod in pkgutil.iter_modules(panel.models.__path__):
+        try:
+            importlib.import_module(f"panel.models.{mod.name}")
+        except Exception:  # noqa: BLE001 - optional extensions (e.g. vtk) may not import
+            pass
+
+
+# Stable hooks on the app's widgets (Bokeh `tags` or `css_classes`, which Panel passes to the model).
+OMEGA1_HOOKS = ("omega1", "ws-w-omega1_deg_s")
+SUMMARY_HOOKS = ("summary", "ws-summary")
+
+
+def _hooked(model, hooks) -> bool:
+    marks = [t for t in (getattr(model, "tags", None) or []) if isinstance(t, str)]
+    marks += list(getattr(model, "css_classes", None) or [])
+    return any(h in marks for h in hooks)
+
+
+def find_models(doc):
+    """(number box of the ω1 slider, summary pane, error-banner candidates) in a session document."""
+    from bokeh.models import Div, Spinner
+
+    models = list(doc.models)
+    spinner = summary = None
+    for m in models:
+        if spinner is None and _hooked(m, OMEGA1_HOOKS):
+            spinner = m if isinstance(m, Spinner) else next((r for r in m.references() if isinstance(r, Spinner)), None)
+        if summary is None and _hooked(m, SUMMARY_HOOKS):
+            summary = m
+    if spinner is None:  # structure: the Row with the "ω₁ (deg/s)" label and the slider's number box
+        labels = [m for m in models if isinstance(m, Div) and str(m.text).startswith("ω₁")]
+        for m in models:
+            kids = getattr(m, "children", None)
+            if labels and isinstance(kids, list) and labels[0] in kids:
+                spinner = next((k for k in kids if isinstance(k, Spinner)), None)
+                if spinner is not None:
+                    break
+    if summary is None:
+        summary = next((m for m in models if type(m).__name__ == "HTML" and "ws-card" in str(m.text)), None)
+    if spinner is None or summary is None:
+        raise LookupError(f"could not find the ω1 input ({spinner}) or the summary ({summary}) in the document; "
+                          "the app should tag them: tags=['omega1'] and tags=['summary']")
+    alerts = [m for m in models if "alert" in (getattr(m, "css_classes", None) or [])]
+    return spinner, summary, alerts
+
+
+@dataclass
+class SessionStats:
+    index: int
+    open_s: float = float("nan")
+    latencies: list[float] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+def _text(model) -> str:
+    return str(getattr(model, "text", ""))
+
+
+def wait_for(session, predicate, timeout: float) -> bool:
+    """Run the session's client loop until ``predicate()`` holds (True) or ``timeout`` s pass (False).
+
+    ``session.force_roundtrip()`` cannot be used to wait for server updates: while it waits for its
+    reply, bokeh.client (3.9) drops every other incoming message, PATCH-DOC included. This runs the
+    connection's own loop instead (``_loop_until``, as ``loop_until_closed`` does), so each patch
+    from the server is applied as it arrives and the predicate is checked after each one.
+    """
+    conn = session._connection
+    loop = conn._loop
+    expired: list[bool] = []
+
+    def expire():
+        expired.append(True)
+        loop.stop()
+
+    handle = loop.call_later(timeout, expire)
+    try:
+        conn._loop_until(lambda: predicate() or not session.connected)
+    finally:
+        loop.remove_timeout(handle)
+    return not expired and predicate()
+
+
+def run_session(stats: SessionStats, url: str, start: threading.Barrier, stop_at: list[float],
+                max_updates: int, update_timeout: float, think_s: float,
+                close_event: threading.Event) -> None:
+    from bokeh.client import pull_session
+
+    session = None
+    try:
+        t0 = time.perf_counter()
+        session = pull_session(url=url)
+        stats.open_s = time.perf_counter() - t0
+        spinner, summary, alerts = find_models(session.document)
+    except Exception as exc:  # noqa: BLE001 - every failure is an error in the report
+        stats.errors.append(f"open: {exc!r}")
+        stats.done.set()
+        start.abort()
+        if session is not None:
+            session.close()
+        return
+    try:
+        start.wait(timeout=600)
+    except threading.BrokenBarrierError:
+        stats.done.set()
+        session.close()
+        return
+    # distinct ω1 values (deg/s) per session, each different from the one before
+    values = [round(0.4 + 0.1 * ((stats.index * 7 + k * 3) % 16), 2) for k in range(16)]
+    k = 0
+    try:
+        while time.monotonic() < stop_at[0] and len(stats.latencies) < max_updates:
+            new = values[k % len(values)]
+            k += 1
+            if abs(new - float(spinner.value or 0)) < 1e-9:
+                continue
+            before = _text(summary)
+            t0 = time.perf_counter()
+            spinner.value = new
+            spinner.lookup("value_throttled")._set(spinner, None, new)  # what the browser sends on commit (readonly in Python)
+            if wait_for(session, lambda: _text(summary) != before, update_timeout):
+                stats.latencies.append(time.perf_counter() - t0)
+            elif not session.connected:
+                raise ConnectionError("session disconnected")
+            else:
+                stats.errors.append(f"update to ω1 = {new} timed out after {update_timeout:g} s")
+                break  # the connection's read loop was interrupted: stop this session
+            for a in alerts:
+                if "alert-danger" in (a.css_classes or []) and a.visible:
+                    stats.errors.append(f"error banner after ω1 = {new}: {_text(a)[:200]}")
+                    break
+            time.sleep(think_s)
+    except Exception as exc:  # noqa: BLE001
+        stats.errors.append(f"load: {exc!r}")
+    finally:
+        stats.done.set()
+        close_event.wait(timeout=600)  # all sessions close together, so memory is measured under load
+        try:
+            session.close()
+        except Exception as exc:  # noqa: BLE001
+            stats.errors.append(f"close: {exc!r}")
+
+
+def percentile(xs: list[float], q: float) -> float:
+    if not xs:
+        return float("nan")
+    xs = sorted(xs)
+    i = (len(xs) - 1) * q
+    lo, hi = int(i), min(int(i) + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (i - lo)
+
+
+# ------------------------------------------------------------------------------------------------
+# The run
+# ------------------------------------------------------------------------------------------------
+def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_updates: int, update_timeout: float,
+               think_s: float, check_ms: int, cleanup_timeout: float, log) -> dict:
+    out: dict = {"round": rnd}
+    stats = [SessionStats(i) for i in range(sessions)]
+    start = threading.Barrier(sessions + 1)
+    stop_at = [float("inf")]
+    close_event = threading.Event()
+    url = f"{server.url}/{server.app_name}"
+    threads = [threading.Thread(target=run_session, daemon=True,
+                                args=(s, url, start, stop_at, max_updates, update_timeout, think_s, close_event))
+               for s in stats]
+    t_open = time.perf_counter()
+    for t in threads:
+        t.start()
+    try:
+        start.wait(timeout=900)
+        broken = False
+    except threading.BrokenBarrierError:
+        broken = True
+    out["open_all_s"] = time.perf_counter() - t_open
+    out["rss_sessions_open_mib"] = server.rss() / MIB
+    if not broken:
+        log(f"round {rnd}: {sessions} sessions open in {out['open_all_s']:.1f} s, RSS "
+            f"{out['rss_sessions_open_mib']:.0f} MiB; load for {duration:g} s")
+        stop_at[0] = time.monotonic() + duration
+        time.sleep(duration)
+    # wait for the updates still in flight (each is bounded by the update time-out)
+    end_wait = time.monotonic() + update_timeout + 5
+    for st in stats:
+        st.done.wait(timeout=max(0.0, end_wait - time.monotonic()))
+    out["rss_end_of_load_mib"] = server.rss() / MIB
+    log_mark = len(server.log_text())
+    close_event.set()
+    for t in threads:
+        t.join(timeout=30)
+    log(f"round {rnd}: sessions closed (RSS {server.rss() / MIB:.0f} MiB); waiting for the server to discard them")
+    deadline = time.monotonic() + cleanup_timeout
+    while time.monotonic() < deadline and server.session_count(since=log_mark) != 0:
+        time.sleep(0.5)
+    out["sessions_left_after_cleanup"] = server.session_count(since=log_mark)
+    time.sleep(max(2.0, 2 * check_ms / 1000))
+    out["rss_after_cleanup_mib"] = server.rss() / MIB
+    lat = [x for st in stats for x in st.latencies]
+    opens = [st.open_s for st in stats if st.open_s == st.open_s]
+    out.update(
+        latencies=lat,
+        errors=[f"round {rnd} session {st.index}: {e}" for st in stats for e in st.errors],
+        updates=len(lat), updates_per_session_min=min((len(st.latencies) for st in stats), default=0),
+        open_p50_s=percentile(opens, 0.5), open_max_s=max(opens) if opens else float("nan"),
+    )
+    return out
+
+
+def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, update_timeout: float = 60.0,
+        think_s: float = 0.5, check_ms: int = 1000, lifetime_ms: int = 3000, num_threads: int = 4,
+        rounds: int = 1, cleanup_timeout: float = 60.0, app: Path = ROOT / "app", log=print) -> dict:
+    """Run the load test; returns the report (see ``format_report``). Bounded: every wait has a limit."""
+    assert 1 <= sessions <= 200 and 0 < duration <= 3600 and 1 <= max_updates <= 100_000 and 1 <= rounds <= 10
+    import_panel_models()
+    workdir = Path(tempfile.mkdtemp(prefix="wispsim-load-"))
+    server = Server(free_port(), check_ms, lifetime_ms, num_threads, workdir, app=Path(app).resolve())
+    report: dict = {"sessions": sessions, "duration_s": duration, "think_s": think_s, "rounds": rounds,
+                    "num_threads": num_threads, "server_cmd": " ".join(server.cmd[1:])}
+    peak = [0]
+    sampling = threading.Event()
+
+    def sampler():
+        while not sampling.wait(0.5):
+            peak[0] = max(peak[0], server.rss())
+
+    errors: list[str] = []
+    per_round: list[dict] = []
+    try:
+        server.wait_ready()
+        time.sleep(1.0)
+        report["rss_idle_mib"] = server.rss() / MIB
+        threading.Thread(target=sampler, daemon=True).start()
+        log(f"server up at {server.url} (pid {server.proc.pid}), RSS {report['rss_idle_mib']:.0f} MiB")
+        for rnd in range(1, rounds + 1):
+            per_round.append(_one_round(server, rnd, sessions, duration, max_updates, update_timeout, think_s,
+                                        check_ms, cleanup_timeout, log))
+            errors += per_round[-1].pop("errors")
+        sampling.set()
+        report["rss_peak_mib"] = max(peak[0], server.rss()) / MIB
+    except Exception as exc:  # noqa: BLE001 - reported, never hidden
+        errors.append(f"load test: {exc!r}")
+    finally:
+        sampling.set()
+        errors += [f"server log: {ln}" for ln in server.error_lines()]
+        report["server_exit_code"] = server.stop()
+        report["server_log"] = str(server.log_path)
+    lat = [x for r in per_round for x in r.pop("latencies")]
+    last = per_round[-1] if per_round else {}
+    report.update(
+        updates=len(lat),
+        updates_per_session_min=min((r["updates_per_session_min"] for r in per_round), default=0),
+        latency_p50_s=percentile(lat, 0.50), latency_p95_s=percentile(lat, 0.95),
+        latency_max_s=max(lat) if lat else float("nan"),
+        latency_mean_s=statistics.fmean(lat) if lat else float("nan"),
+        throughput_updates_per_s=len(lat) / (duration * max(len(per_round), 1)),
+        open_p50_s=percentile([r["open_p50_s"] for r in per_round], 0.5),
+        open_max_s=max((r["open_max_s"] for r in per_round), default=float("nan")),
+        rss_sessions_open_mib=last.get("rss_sessions_open_mib", 0.0),
+        rss_end_of_load_mib=last.get("rss_end_of_load_mib", 0.0),
+        rss_after_cleanup_mib=last.get("rss_after_cleanup_mib", 0.0),
+        rss_after_cleanup_by_round_mib=[r["rss_after_cleanup_mib"] for r in per_round],
+        sessions_left_after_cleanup=last.get("sessions_left_after_cleanup"),
+        rounds_detail=per_round,
+        errors=len(errors), error_messages=errors[:50],
+    )
+    return report
+
+
+def format_report(r: dict) -> str:
+    nan = float("nan")
+    lines = [
+        f"sessions {r['sessions']} × {r['duration_s']:g} s × {r['rounds']} round(s) "
+        f"(think {r['think_s']:g} s, --num-threads {r['num_threads']})",
+        f"updates {r.get('updates', 0)} ({r.get('throughput_updates_per_s', 0):.2f}/s; "
+        f"fewest in one session {r.get('updates_per_session_min', 0)})",
+        f"update latency p50 {r.get('latency_p50_s', nan):.2f} s, p95 {r.get('latency_p95_s', nan):.2f} s, "
+        f"max {r.get('latency_max_s', nan):.2f} s",
+        f"session open p50 {r.get('open_p50_s', nan):.2f} s, max {r.get('open_max_s', nan):.2f} s",
+        f"errors {r.get('errors', '?')}",
+        f"server RSS MiB: idle {r.get('rss_idle_mib', 0):.0f}, sessions open {r.get('rss_sessions_open_mib', 0):.0f}, "
+        f"end of load {r.get('rss_end_of_load_mib', 0):.0f}, peak {r.get('rss_peak_mib', 0):.0f}, "
+        "after close + cleanup " + ", ".join(f"{x:.0f}" for x in r.get("rss_after_cleanup_by_round_mib", []))
+        + f" (by round; sessions left: {r.get('sessions_left_after_cleanup')})",
+        f"server exit code {r.get('server_exit_code')}",
+    ]
+    lines += [f"  ! {e}" for e in r.get("error_messages", [])[:20]]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sessions", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds of load per session")
+    ap.add_argument("--max-updates", type=int, default=1000, help="cap on updates per session")
+    ap.add_argument("--update-timeout", type=float, default=60.0)
+    ap.add_argument("--think", type=float, default=0.5, help="pause between a session's updates (s)")
+    ap.add_argument("--num-threads", type=int, default=4, help="panel serve --num-threads (0: off)")
+    ap.add_argument("--rounds", type=int, default=1, help="open/load/close rounds against the same server")
+    ap.add_argument("--check-unused-sessions", type=int, default=1000, help="ms")
+    ap.add_argument("--unused-session-lifetime", type=int, default=3000, help="ms")
+    ap.add_argument("--app", type=Path, default=ROOT / "app", help="the Panel app directory (default: app/)")
+    ap.add_argument("--json", type=Path, help="write the report as JSON here")
+    a = ap.parse_args(argv)
+    r = run(sessions=a.sessions, duration=a.duration, max_updates=a.max_updates, update_timeout=a.update_timeout,
+            think_s=a.think, num_threads=a.num_threads, rounds=a.rounds, check_ms=a.check_unused_sessions,
+            lifetime_ms=a.unused_session_lifetime, app=a.app)
+    print(format_report(r))
+    if a.json:
+        a.json.write_text(json.dumps(r, indent=2))
+    return 0 if r.get("errors") == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
