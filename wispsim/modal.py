@@ -25,7 +25,7 @@ from scipy.linalg import eig_banded
 
 from .chain import particle_masses, spring_moduli
 
-TABLE_VERSION = 3
+TABLE_VERSION = 4
 
 
 def plane_modes(n: int, rho: float, EI: float, L: float, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -99,13 +99,12 @@ def modal_sums(A: np.ndarray, B: np.ndarray, m: np.ndarray, L: float) -> dict:
     W_mh = np.cumsum(m * h)
 
     def weighted(W):
-        return (np.einsum("l,li,lj->ij", W, dA, dA) + np.einsum("l,li,lj->ij", W, dB, dB)) / L
+        return ((W[:, None] * dA).T @ dA + (W[:, None] * dB).T @ dB) / L
 
+    mA, mB = m[:, None] * A, m[:, None] * B
     return dict(
         A_sum=m @ A, B_sum=m @ B, A_h=(m * h) @ A, B_h=(m * h) @ B,
-        R=np.einsum("k,ki,kj->ij", m, A, A), S=np.einsum("k,ki,kj->ij", m, B, B),
-        T=np.einsum("k,ki,kj->ij", m, B, A) - np.einsum("k,ki,kj->ij", m, A, B),
-        U=np.einsum("k,ki,kj->ij", m, A, B) + np.einsum("k,ki,kj->ij", m, B, A),
+        R=A.T @ mA, S=B.T @ mB, T=B.T @ mA - A.T @ mB, U=A.T @ mB + B.T @ mA,
         E=weighted(W_m), E_h=weighted(W_mh),
         mass=m.sum(), mass_h=(m * h).sum(), mass_h2=(m * h * h).sum(),
     )
