@@ -63,3 +63,20 @@ def test_stream_and_batch_equal_simulate():
     batch = wispsim.simulate_batch([sc, {"chain": {"modes": 5}}])
     assert np.array_equal(batch[0].tip_y, full.tip_y)
     assert isinstance(batch[1], wispsim.ScenarioError)
+
+
+def test_non_finite_state_stops_with_time_and_stage():
+    """Guard rail (issue 6): a run producing non-finite numbers names the time and stage."""
+    from wispsim.integrate import DivergenceError
+    from wispsim.simulate import Prepared, _fast_windows
+
+    prep = Prepared(wispsim.preset("fig1"))
+    clean = prep.inputs
+
+    def poisoned(t, n):
+        omega, omega_dot, d, d_dot, d_ddot = clean(t, n)
+        return omega, omega_dot, np.where(t > 500.0, np.nan, d), d_dot, d_ddot
+
+    prep.inputs = poisoned
+    with pytest.raises(DivergenceError, match=r"t = 50\d(\.\d+)? s \(stage n = \d+\)"):
+        list(_fast_windows(prep, None))
