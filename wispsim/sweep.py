@@ -724,6 +724,8 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
     """
 
     spec = load_spec(spec, cap=cap)
+    if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
+        raise ValueError(f"chunk_size: value {chunk_size!r} must be an integer >= 1")
     sink, done = (None, {}) if out is None else _open_sink(out, spec, resume)
     done = {r: rec for r, rec in done.items() if 0 <= r < spec.n_rows}
     records: dict[int, dict] = dict(done)
