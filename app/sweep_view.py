@@ -311,7 +311,7 @@ class SweepView(pn.viewable.Viewer):
         except ScenarioError as exc:
             self.status.object = f"Cell {row} is not a valid scenario: {exc}"
             return
-        self.on_select(scenario)
+        self.on_select(scenario.with_overrides({"name": cell_name(self.spec, row, scenario)}))
 
     def select_row(self, row: int):
         """Act as if the cell of ``row`` were clicked (tests)."""
@@ -379,6 +379,13 @@ class SweepView(pn.viewable.Viewer):
                                           "for the reason). Larger sweeps, on Dask: `wispsim sweep` (docs/sweeps.md).",
                                           styles={"font-size": "0.85em", "color": "#555"}),
                          sizing_mode="stretch_width")
+
+
+def cell_name(spec, row: int, scenario: Scenario) -> str:
+    """A scenario name that says where it came from, e.g. "fig1 · duration_s 1114 · rate_deg_s 1"."""
+    parts = [f"{f.rpartition('.')[2]} {v:.4g}" if isinstance(v, float) else f"{f.rpartition('.')[2]} {v}"
+             for f, v in spec.overrides(row).items()]
+    return " · ".join([str(scenario.data.get("name", "sweep"))] + parts)[:200]
 
 
 def _axis_label(field: str) -> str:

@@ -61,7 +61,11 @@ def test_run_fills_the_maps_and_a_click_selects_that_scenario():
     assert data["right"][0] == pytest.approx(data["left"][2]) and data["x"][0] < data["x"][2]
     assert data["top"][0] == pytest.approx(data["bottom"][1])
     view.select_row(4)
-    assert selected == [spec.scenario(4)]
+    assert len(selected) == 1
+    expected = spec.scenario(4).to_dict()
+    got = selected[0].to_dict()
+    assert got.pop("name") == "fig1 · duration_s 1500 · rate_deg_s 0.25" and expected.pop("name") == "fig1"
+    assert got == expected  # the cell's scenario, exactly (named after the cell)
     ov = spec.overrides(4)
     assert selected[0].deployment["duration_s"] == ov["deployment.duration_s"]
     assert math.hypot(*selected[0].spin["omega_rad_s"]) == pytest.approx(ov["spin.rate_deg_s"] * math.pi / 180)
