@@ -46,12 +46,18 @@ class Beam3D:
                        camera=dict(eye=dict(x=1.6, y=1.3, z=0.5), up=dict(x=0, y=0, z=1)),
                        xaxis=dict(title="b₁ (m)"), yaxis=dict(title="b₂ (m)"), zaxis=dict(title="b₃ (m)")),
         )
-        self.pane = pn.pane.Plotly(self.fig, height=height, sizing_mode="stretch_width",
+        # The pane gets a plain dict built from the figure: with a go.Figure, Panel hooks plotly's
+        # batch_update messages, whose "undefined" sentinels for untouched traces Bokeh cannot
+        # serialise (panel 1.9.4). A dict update is re-diffed by the pane per data array instead.
+        self.figd = self.fig.to_dict()
+        # plotly's default template is ~100 kB that the pane re-validates on every update: drop it
+        self.figd["layout"].pop("template", None)
+        self.figd["layout"].update(paper_bgcolor="white", font={"family": "system-ui, sans-serif", "size": 11})
+        self.pane = pn.pane.Plotly(self.figd, height=height, sizing_mode="stretch_width",
                                    config={"displaylogo": False, "responsive": True})
         self._static_for = None
-        state.param.watch(self._on_result, "result")
-        state.param.watch(self._redraw, ["cursor"])
-        state.param.watch(self._on_exaggeration, ["exaggeration"])
+        # one watcher: a new result and its cursor arrive in one batch and redraw once
+        state.param.watch(self._on_change, ["result", "cursor", "exaggeration"])
         if state.result is not None:
             self._on_result()
 
@@ -64,27 +70,25 @@ class Beam3D:
         w = max(1.25 * k * lateral, 0.08 * zmax, s)
         top = r.exit_offset
         bx, by, bz = _box(s, top)
-        box = self.fig.data[2]
-        box.update(x=bx, y=by, z=bz)
+        data, scene = self.figd["data"], self.figd["layout"]["scene"]
+        data[2].update(x=bx, y=by, z=bz)
         a = 0.8 * w
-        axes = self.fig.data[3]
-        axes.update(x=[0, a, None, 0, 0, None, 0, 0], y=[0, 0, None, 0, a, None, 0, 0],
-                    z=[0, 0, None, 0, 0, None, 0, 0.25 * zmax],
-                    text=["", "b₁", "", "", "b₂", "", "", "b₃"])
-        self.fig.layout.scene.xaxis.range = [-w, w]
-        self.fig.layout.scene.yaxis.range = [-w, w]
-        self.fig.layout.scene.zaxis.range = [top - 1.5 * s, zmax * 1.03]
-        self.fig.layout.scene.xaxis.title.text = f"b₁ (m, deflection ×{k:g})"
-        self.fig.layout.scene.yaxis.title.text = f"b₂ (m, deflection ×{k:g})"
+        data[3].update(x=[0, a, None, 0, 0, None, 0, 0], y=[0, 0, None, 0, a, None, 0, 0],
+                       z=[0, 0, None, 0, 0, None, 0, 0.25 * zmax], text=["", "b₁", "", "", "b₂", "", "", "b₃"])
+        scene["xaxis"]["range"] = [-w, w]
+        scene["yaxis"]["range"] = [-w, w]
+        scene["zaxis"]["range"] = [top - 1.5 * s, zmax * 1.03]
+        scene["xaxis"]["title"] = {"text": f"b₁ (m, ×{k:g})"}
+        scene["yaxis"]["title"] = {"text": f"b₂ (m, ×{k:g})"}
 
     def _update_shape(self, r, i, k):
         p = r.shape(i)
-        boom, tip = self.fig.data[0], self.fig.data[1]
-        boom.update(x=k * p[:, 0], y=k * p[:, 1], z=p[:, 2])
-        tip.update(x=[k * p[0, 0]], y=[k * p[0, 1]], z=[p[0, 2]])
+        data = self.figd["data"]
+        data[0].update(x=k * p[:, 0], y=k * p[:, 1], z=p[:, 2])
+        data[1].update(x=np.array([k * p[0, 0]]), y=np.array([k * p[0, 1]]), z=np.array([p[0, 2]]))
         n = int(r.n_links[i])
-        self.fig.layout.title.text = (f"t = {r.t[i]:.0f} s · l = {r.length[i]:.1f} m · n = {n} · "
-                                      f"tip ({r.tip_x[i]:.3g}, {r.tip_y[i]:.3g}) m")
+        self.figd["layout"]["title"] = {**self.figd["layout"].get("title", {}), "text": (
+            f"t = {r.t[i]:.0f} s · l = {r.length[i]:.1f} m · n = {n} · tip ({r.tip_x[i]:.3g}, {r.tip_y[i]:.3g}) m")}
 
     def _redraw(self, *_, static=False):
         r = self.state.result
@@ -92,19 +96,18 @@ class Beam3D:
             return
         i = min(max(self.state.cursor, 0), len(r.t) - 1)
         k = float(self.state.exaggeration)
-        with self.fig.batch_update():
-            if static:
-                self._set_static(r, k)
-            self._update_shape(r, i, k)
+        if static:
+            self._set_static(r, k)
+        self._update_shape(r, i, k)
         self.pane.param.trigger("object")
 
     def _on_result(self, *_):
         self._redraw(static=True)
 
-    def _on_exaggeration(self, *_):
-        self._redraw(static=True)
+    def _on_change(self, *events):
+        self._redraw(static=any(e.name in ("result", "exaggeration") for e in events))
 
     def trace_data(self):
         """Boom coordinates currently shown (for tests)."""
-        b = self.fig.data[0]
-        return np.asarray(b.x), np.asarray(b.y), np.asarray(b.z)
+        b = self.figd["data"][0]
+        return np.asarray(b["x"]), np.asarray(b["y"]), np.asarray(b["z"])

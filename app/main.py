@@ -15,6 +15,7 @@ import sys
 import urllib.parse
 
 import panel as pn
+import param
 
 HERE = pathlib.Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported by a test)
@@ -63,37 +64,62 @@ CHOICES = {
 }
 
 
+def _set_widget_value(widget, v):
+    """Set a widget from the state (widening a slider's range if needed), keeping its throttled value
+    in step so that moving it back to an earlier value later still registers as a change."""
+    if isinstance(v, float) and isinstance(widget, pn.widgets.FloatSlider):
+        if v < widget.start:
+            widget.start = v
+        if v > widget.end:
+            widget.end = v
+    if widget.value != v:
+        widget.value = v
+    if "value_throttled" in widget.param and widget.value_throttled != v:
+        with param.edit_constant(widget):
+            widget.value_throttled = v
+
+
 class Controls:
     """Widgets bound to the state. Sliders update the state on release (``value_throttled``)."""
 
     def __init__(self, state: AppState):
         self.state = state
         self.widgets: dict[str, pn.widgets.Widget] = {}
+        self.inputs: dict[str, pn.widgets.Widget] = {}
         self.errors: dict[str, pn.pane.HTML] = {}
+        self.containers: dict[str, pn.Column] = {}
         self._syncing = set()
         for pname, (start, end, step) in SLIDERS.items():
             f = UI_BY_NAME.get(pname)
             lo, hi = f.bounds_ui() if f else (0.0, 1e5)
             value = getattr(state, pname)
-            w = pn.widgets.EditableFloatSlider(
-                label=LABELS[pname], start=min(start, value), end=max(end, value), step=step, value=value,
-                fixed_start=lo, fixed_end=hi, sizing_mode="stretch_width", format="0[.]000")
-            self._bind(w, pname, throttled=True)
-        self._bind(pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,
-                                        sizing_mode="stretch_width"), "modes", throttled=True)
+            # a throttled slider plus a number box for exact values (lighter than EditableFloatSlider,
+            # whose per-widget JS link made each session's document noticeably slower to build)
+            slider = pn.widgets.FloatSlider(label=LABELS[pname], start=min(start, value), end=max(end, value),
+                                            step=step, value=value, sizing_mode="stretch_width",
+                                            format="0[.]000", margin=(5, 5, 5, 10))
+            box = pn.widgets.FloatInput(value=value, start=lo, end=hi, step=step, width=90, align="end",
+                                        margin=(5, 10, 5, 0))
+            self._bind(pname, slider, [(slider, "value_throttled"), (box, "value")], [slider, box])
+        modes = pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,
+                                     sizing_mode="stretch_width")
+        self._bind("modes", modes, [(modes, "value_throttled")], [modes])
         for pname in INPUTS:
-            self._bind(pn.widgets.FloatInput(label=LABELS[pname], value=getattr(state, pname),
-                                             placeholder="blank: from the tube" if pname.startswith("E") else "",
-                                             sizing_mode="stretch_width"), pname)
+            w = pn.widgets.FloatInput(label=LABELS[pname], value=getattr(state, pname),
+                                      placeholder="blank: from the tube" if pname.startswith("E") else "",
+                                      sizing_mode="stretch_width")
+            self._bind(pname, w, [(w, "value")], [w])
         for pname, options in CHOICES.items():
             kind = pn.widgets.RadioButtonGroup if pname in ("operation", "profile") else pn.widgets.Select
             kw = dict(button_type="default") if kind is pn.widgets.RadioButtonGroup else {}
-            self._bind(kind(label=LABELS[pname] if kind is pn.widgets.Select else "", options=options,
-                            value=getattr(state, pname), sizing_mode="stretch_width", **kw), pname)
-        self._bind(pn.widgets.Checkbox(label=LABELS["fit_duration"], value=state.fit_duration), "fit_duration")
+            w = kind(label=LABELS[pname] if kind is pn.widgets.Select else "", options=options,
+                     value=getattr(state, pname), sizing_mode="stretch_width", **kw)
+            self._bind(pname, w, [(w, "value")], [w])
+        w = pn.widgets.Checkbox(label=LABELS["fit_duration"], value=state.fit_duration)
+        self._bind("fit_duration", w, [(w, "value")], [w])
         self.preset = pn.widgets.Select(label="Preset", options=PRESET_LABELS, value=state.preset,
                                         sizing_mode="stretch_width")
-        self._bind(self.preset, "preset")
+        self._bind("preset", self.preset, [(self.preset, "value")], [self.preset])
         self.reset = pn.widgets.Button(label="Reset to preset", button_type="light", width=130)
         self.reset.on_click(self._reset)
         self.description = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
@@ -106,35 +132,36 @@ class Controls:
         self._on_description()
         self._on_damping_note()
 
-    def _bind(self, widget, pname, throttled=False):
-        self.widgets[pname] = widget
+    def _bind(self, pname, main, sources, targets):
+        """Widgets -> state on ``sources`` (widget, attribute); state -> every widget in ``targets``."""
+        self.widgets[pname] = main
         self.errors[pname] = pn.pane.HTML("", css_classes=["ws-field-error"], stylesheets=[CSS], visible=False,
                                           sizing_mode="stretch_width", margin=(0, 10))
-        attr = "value_throttled" if throttled and "value_throttled" in widget.param else "value"
+        row = targets[0] if len(targets) == 1 else pn.Row(*targets, sizing_mode="stretch_width", margin=0)
+        self.containers[pname] = pn.Column(row, self.errors[pname], margin=0, sizing_mode="stretch_width",
+                                           css_classes=[f"ws-w-{pname}"])  # stable hook for the tests
+        if len(targets) > 1:
+            self.inputs[pname] = targets[1]
 
         def to_state(event, pname=pname):
-            if pname in self._syncing:
+            if pname in self._syncing or event.new is None and pname not in ("EI_Nm2", "EJ_Nm2"):
                 return
             setattr(self.state, pname, event.new)
 
-        def to_widget(event, pname=pname, widget=widget):
+        def to_widgets(event, pname=pname):
             self._syncing.add(pname)
             try:
-                v = event.new
-                if isinstance(v, float) and hasattr(widget, "start") and hasattr(widget, "end"):
-                    if v < widget.start:
-                        widget.start = v
-                    if v > widget.end:
-                        widget.end = v
-                widget.value = v
+                for w in targets:
+                    _set_widget_value(w, event.new)
             finally:
                 self._syncing.discard(pname)
 
-        widget.param.watch(to_state, attr)
-        self.state.param.watch(to_widget, pname)
+        for w, attr in sources:
+            w.param.watch(to_state, attr)
+        self.state.param.watch(to_widgets, pname)
 
     def field(self, pname):
-        return pn.Column(self.widgets[pname], self.errors[pname], margin=0, sizing_mode="stretch_width")
+        return self.containers[pname]
 
     def _reset(self, *_):
         if self.state.preset in wispsim.PRESETS:
@@ -150,18 +177,20 @@ class Controls:
     def _on_visibility(self, *_):
         s = self.state
         w = self.widgets
+        c = self.containers
         moving = s.operation != "fixed"
         paper = s.profile == "paper"
-        w["rise_time_s"].visible = s.spin_kind == "spinup"
+        c["rise_time_s"].visible = s.spin_kind == "spinup"
         for i in (1, 2, 3):
-            w[f"omega{i}_deg_s"].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
-            w[f"omega{i}_deg_s"].disabled = s.spin_kind == "table"
-        w["final_length_m"].visible = moving
-        w["profile"].visible = moving
-        w["fit_duration"].visible = moving and paper
-        w["v_max_m_s"].visible = moving and paper and not s.fit_duration
-        w["t_max_s"].visible = moving and paper
-        w["duration_s"].visible = moving and (s.fit_duration or not paper)
+            p = f"omega{i}_deg_s"
+            w[p].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
+            w[p].disabled = self.inputs[p].disabled = s.spin_kind == "table"
+        c["final_length_m"].visible = moving
+        c["profile"].visible = moving
+        c["fit_duration"].visible = moving and paper
+        c["v_max_m_s"].visible = moving and paper and not s.fit_duration
+        c["t_max_s"].visible = moving and paper
+        c["duration_s"].visible = moving and (s.fit_duration or not paper)
         w["initial_length_m"].label = "Initial length (m)" if moving else "Length (m)"
         w["hold_s"].label = "Hold after deployment (s)" if moving else "Simulated time (s)"
 
@@ -232,8 +261,9 @@ def create_app():
 
     # ---- status, progress, summary --------------------------------------------------------------
     banner = pn.pane.Alert("", alert_type="info", visible=False, sizing_mode="stretch_width", margin=(0, 5))
-    progress = pn.indicators.Progress(value=0, max=100, bar_color="info", visible=False, height=14,
-                                      sizing_mode="stretch_width")
+    # always shown (toggling visibility re-lays out the page on every run): blue while streaming
+    progress = pn.indicators.Progress(value=100, max=100, bar_color="success", height=8,
+                                      sizing_mode="stretch_width", margin=(2, 10))
     status = pn.pane.HTML("", css_classes=["ws-status"], stylesheets=[CSS], sizing_mode="stretch_width", margin=(0, 10))
     summary = pn.pane.HTML(summary_html(state.result), stylesheets=[CSS], sizing_mode="stretch_width",
                            name="summary")
@@ -244,8 +274,8 @@ def create_app():
         banner.visible = bool(state.message)
 
     def on_progress(*_):
-        progress.value = int(round(100 * state.progress))
-        progress.visible = state.running
+        progress.param.update(value=int(round(100 * state.progress)),
+                              bar_color="info" if state.running else "success")
         if state.running:
             status.object = f"computing… {100 * state.progress:.0f} %"
 
@@ -256,8 +286,7 @@ def create_app():
             status.object = (f"<b>{r.scenario.data['name']}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
                              f"solver {1000 * r.compute_time_s:.0f} ms · update {1000 * state.last_latency_s:.0f} ms")
             player.param.update(end=max(len(r.t) - 1, 1), step=max(1, len(r.t) // 250))
-            i = int(r.summary["peak_tip_deflection_time_s"] / max(r.t[-1], 1e-9) * (len(r.t) - 1))
-            player.value = min(max(i, 0), len(r.t) - 1)
+            player.value = state.cursor  # the state puts the cursor at the peak tip deflection
             dl_csv.filename = f"{state.file_stem()}.csv"
             dl_json.filename = f"{state.file_stem()}.json"
             sync_url()
@@ -268,13 +297,12 @@ def create_app():
 
     # ---- player / 3D controls -------------------------------------------------------------------
     n0 = len(state.result.t) if state.result is not None else 2
-    player = pn.widgets.Player(label="time", start=0, end=max(n0 - 1, 1), value=0, step=max(1, n0 // 250),
+    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0, end=max(n0 - 1, 1), value=0, step=max(1, n0 // 250),
                                interval=120, loop_policy="loop", show_value=False, sizing_mode="stretch_width",
                                height=70, scale_buttons=0.8, visible_loop_options=["loop", "once", "reflect"])
     player.param.watch(lambda e: setattr(state, "cursor", int(e.new)), "value")
-    exaggeration = pn.widgets.EditableFloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
-                                                  value=state.exaggeration, fixed_start=1, fixed_end=1000,
-                                                  sizing_mode="stretch_width")
+    exaggeration = pn.widgets.FloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
+                                          value=state.exaggeration, sizing_mode="stretch_width")
     exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
 
     # ---- compare --------------------------------------------------------------------------------

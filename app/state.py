@@ -445,7 +445,10 @@ class AppState(param.Parameterized):
         if run.pending:
             self.chunk = (gen, run.take(), 1.0)
         self.last_latency_s = time.perf_counter() - self._run_requested_at
-        self.param.update(scenario=scn, result=result, running=False, progress=1.0)
+        s = result.summary
+        cursor = int(round(s["peak_tip_deflection_time_s"] / max(float(result.t[-1]), 1e-9) * (len(result.t) - 1)))
+        self.param.update(scenario=scn, result=result, running=False, progress=1.0,
+                          cursor=min(max(cursor, 0), len(result.t) - 1))
 
     def _fail(self, gen, exc):
         if gen != self.generation:
