@@ -44,8 +44,14 @@ class LibraryError(ValueError):
     """A save or load that was refused (bad name, unreadable entry, database unavailable)."""
 
 
-def default_path() -> str:
-    return os.environ.get(ENV_VAR) or DEFAULT_PATH
+def default_path(base: str | os.PathLike | None = None) -> str:
+    """``WISPSIM_LIBRARY`` or ``./wispsim-library.sqlite3``; a relative path is taken relative to
+    ``base`` (the app passes the directory `panel serve app` runs from: Bokeh changes the working
+    directory to app/ while it builds a session, so "./" alone would be ambiguous)."""
+    path = os.environ.get(ENV_VAR) or DEFAULT_PATH
+    if base is not None and not os.path.isabs(path):
+        path = os.path.join(os.fspath(base), path)
+    return os.path.normpath(path) if base is not None else path
 
 
 class LibraryStore:

@@ -24,7 +24,7 @@ if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported 
 import wispsim  # noqa: E402
 from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
-from library_store import LibraryStore  # noqa: E402
+from library_store import LibraryStore, default_path  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 
@@ -231,7 +231,7 @@ def _sweep_tab(state: AppState, select_single_run):
         select_single_run()
 
     try:
-        return sweep_view.sweep_panel(on_select)
+        return sweep_view.sweep_panel(on_select, lambda: state.scenario)
     except Exception as exc:  # noqa: BLE001 - the single-run view must keep working
         log.exception("sweep view failed")
         return pn.pane.Markdown(f"### The sweep view failed to start\n`{exc!r}`")
@@ -349,7 +349,8 @@ def create_app():
             pn.state.location.search = search
 
     # ---- library --------------------------------------------------------------------------------
-    library = LibraryView(state, LibraryStore())
+    # relative paths are relative to the directory holding app/ (where `panel serve app` runs)
+    library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)))
 
     # ---- layout ---------------------------------------------------------------------------------
     files_card = pn.Card(dl_csv, dl_json, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",

@@ -228,9 +228,22 @@ def test_pins_and_nonlinear_message(st):
     assert len(st.pinned) == app_state.MAX_PINS
     st.clear_pins()
     assert st.pinned == []
-    asyncio.run(st.check_nonlinear())
-    assert st.nonlinear_message  # either the nonlinear result or why it is not available
-    assert not st.nonlinear_running
+
+
+def test_nonlinear_check_overlays_or_explains():
+    s = AppState()
+    small = wispsim.Scenario.from_dict({"spin": {"omega_rad_s": [0.02, 0, 0]},
+                                        "deployment": {"operation": "fixed", "initial_length_m": 30.0,
+                                                       "hold_s": 30.0}})
+    s.load_scenario(small, run=False)
+    s.run_sync()
+    asyncio.run(s.check_nonlinear())
+    assert not s.nonlinear_running
+    if s.nonlinear_result is not None:
+        assert s.nonlinear_result.model == "nonlinear" and s.nonlinear_message.startswith("nonlinear:")
+        assert s.scenario.data["model"] == "linear"  # the shown run stays linear
+    else:
+        assert "not available" in s.nonlinear_message or "failed" in s.nonlinear_message
 
 
 def test_failed_run_keeps_previous_result(st, monkeypatch):
@@ -314,3 +327,12 @@ def test_library_unwritable_path_is_a_clear_error(st):
     store = library_store.LibraryStore("/nonexistent-dir/x/lib.sqlite3")
     with pytest.raises(library_store.LibraryError, match="cannot open|database"):
         store.save("a", "", st.scenario)
+
+
+def test_library_relative_path_is_resolved_against_the_base(tmp_path, monkeypatch):
+    monkeypatch.delenv("WISPSIM_LIBRARY", raising=False)
+    assert library_store.default_path(base=tmp_path) == str(tmp_path / "wispsim-library.sqlite3")
+    monkeypatch.setenv("WISPSIM_LIBRARY", "data/lib.sqlite3")
+    assert library_store.default_path(base=tmp_path) == str(tmp_path / "data" / "lib.sqlite3")
+    monkeypatch.setenv("WISPSIM_LIBRARY", "/abs/lib.sqlite3")
+    assert library_store.default_path(base=tmp_path) == "/abs/lib.sqlite3"
