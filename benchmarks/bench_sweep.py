@@ -53,14 +53,16 @@ def main() -> None:
     cpu_in = time.process_time() - cpu0
     assert (df_in["status"] == "ok").all()
 
-    t_start, cluster = timed(lambda: LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                                  dashboard_address=None))
+    t_start, cluster = timed(lambda: sw.local_cluster(args.workers))  # what `wispsim sweep --workers N` starts
 
     def cpu(client):  # CPU seconds so far: this process (client and scheduler) + all workers
         return time.process_time() + sum(client.run(time.process_time).values())
 
+    def warm(client):
+        client.run(lambda: sw.run_chunk(spec.base, [(0, spec.overrides(0))]))
+
     with cluster, Client(cluster) as client:
-        client.run(lambda: sw.run_chunk(spec.base, [(0, spec.overrides(0))]))  # warm the workers
+        warm(client)
         # Per-task overhead: round trips of empty chunks (scheduler + serialisation + worker, no work).
         k = 200
         t_empty, _ = timed(lambda: client.gather([client.submit(sw.run_chunk, spec.base, [], pure=False)
@@ -70,25 +72,35 @@ def main() -> None:
         c1 = cpu(client)
         t_dask1, df_dask1 = timed(lambda: sw.sweep(spec, scheduler=client, chunk_size=1))
         c2 = cpu(client)
-    exact = df_dask.equals(df_in) and df_dask1.equals(df_in)
+    # The stock LocalCluster (nanny sets MALLOC_TRIM_THRESHOLD_=65536 in the workers), for comparison.
+    os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as stock, \
+            Client(stock) as client:
+        warm(client)
+        c3 = cpu(client)
+        t_stock, df_stock = timed(lambda: sw.sweep(spec, scheduler=client))
+        c4 = cpu(client)
+    exact = df_dask.equals(df_in) and df_dask1.equals(df_in) and df_stock.equals(df_in)
     default_chunk = max(1, min(sw.MAX_CHUNK, math.ceil(n / (4 * args.workers))))
 
     w = args.workers
     rows = [("in-process, 1 core", n / t_in, t_in, cpu_in, None)]
     rows.append((f"Dask {w} workers, chunks of {default_chunk}", n / t_dask, t_dask, c1 - c0, t_dask))
     rows.append((f"Dask {w} workers, chunks of 1", n / t_dask1, t_dask1, c2 - c1, t_dask1))
+    rows.append((f"  stock LocalCluster, chunks of {default_chunk}", n / t_stock, t_stock, c4 - c3, t_stock))
     print(f"\nsweep benchmark: {n} Fig. 1 scenarios, {os.cpu_count()} cores, BLAS 1 thread; "
           f"Dask results identical to in-process: {exact}")
-    print(f"{'back end':<32} {'scen/s':>7} {'wall s':>7} {'CPU ms/scen':>11} {'CPU ovh ms/scen':>15} {'wall ovh ms/scen':>16}")
+    print(f"{'back end':<36} {'scen/s':>7} {'wall s':>7} {'CPU ms/scen':>11} {'CPU ovh ms/scen':>15} {'wall ovh ms/scen':>16}")
     for label, rate, wall, cpu_s, t in rows:
         cpu_ovh = "-" if t is None else f"{(cpu_s - cpu_in) / n * 1e3:.2f}"
         wall_ovh = "-" if t is None else f"{(t * w - t_in) / n * 1e3:.2f}"
-        print(f"{label:<32} {rate:7.1f} {wall:7.2f} {cpu_s / n * 1e3:11.2f} {cpu_ovh:>15} {wall_ovh:>16}")
+        print(f"{label:<36} {rate:7.1f} {wall:7.2f} {cpu_s / n * 1e3:11.2f} {cpu_ovh:>15} {wall_ovh:>16}")
     busy = t_in > 1.3 * cpu_in
     print(f"\nin-process per scenario: {t_in / n * 1e3:.2f} ms wall, {cpu_in / n * 1e3:.2f} ms CPU"
           + ("  (wall >> CPU: the machine is busy, wall-clock figures are not representative)" if busy else ""))
     print(f"LocalCluster start ({w} workers): {t_start:.2f} s (not in the figures above)")
     print(f"Dask per-task overhead: {t_empty / k * 1e3:.2f} ms per task (throughput of {k} empty chunks)")
+    print("stock LocalCluster: the nanny's MALLOC_TRIM_THRESHOLD_=65536 (wispsim.sweep.local_cluster unsets it)")
     print("CPU ovh = (CPU of client + scheduler + workers - in-process CPU) / scenarios;"
           " wall ovh = (wall x workers - in-process wall) / scenarios")
 

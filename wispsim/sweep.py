@@ -641,11 +641,32 @@ def _run_inprocess(spec: SweepSpec, todo: list[int], chunk_size: int | None) -> 
         yield rows, run_chunk(spec.base, [(r, spec.overrides(r)) for r in rows])
 
 
+#: Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers. That pins glibc's mmap threshold,
+#: so every large array a simulation allocates is a fresh mmap: measured +50 % CPU per scenario
+#: (page faults, system time). Our LocalCluster leaves the variable unset (glibc's default).
+WORKER_UNSET_ENV = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def local_cluster(n_workers: int | None = None, **kwargs):
+    """A ``LocalCluster`` for sweeps: N single-threaded worker processes, no dashboard, and without
+    the nanny's MALLOC_TRIM_THRESHOLD_ (see WORKER_UNSET_ENV). Use it as a context manager."""
+    import dask
+    from distributed import LocalCluster
+
+    saved = {k: os.environ.pop(k) for k in WORKER_UNSET_ENV if k in os.environ}
+    try:
+        with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": None for k in WORKER_UNSET_ENV}):
+            opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            return LocalCluster(**{**opts, **kwargs})
+    finally:
+        os.environ.update(saved)
+
+
 def _run_dask(spec: SweepSpec, todo: list[int], scheduler, workers: int | None,
               chunk_size: int | None) -> Iterator[tuple[list, Any]]:
     import contextlib
 
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     with contextlib.ExitStack() as stack:
         if isinstance(scheduler, Client):
@@ -653,8 +674,7 @@ def _run_dask(spec: SweepSpec, todo: list[int], scheduler, workers: int | None,
         elif scheduler:
             client = stack.enter_context(Client(scheduler))
         else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None))
+            cluster = stack.enter_context(local_cluster(workers))
             client = stack.enter_context(Client(cluster))
         nthreads = max(1, sum(client.nthreads().values()))
         size = chunk_size or max(1, min(MAX_CHUNK, math.ceil(len(todo) / (4 * nthreads))))
