@@ -74,7 +74,8 @@ def main() -> None:
         c2 = cpu(client)
     # The stock LocalCluster (nanny sets MALLOC_TRIM_THRESHOLD_=65536 in the workers), for comparison.
     os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as stock, \
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      scheduler_kwargs={"dashboard_address": ":0"}) as stock, \
             Client(stock) as client:
         warm(client)
         c3 = cpu(client)

@@ -36,7 +36,8 @@ FAILING = {"base": "fig1", "set": {"boom.EI_Nm2": 100.0, "deployment.hold_s": 45
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as c:
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
+                                  scheduler_kwargs={"dashboard_address": ":0"}) as c:  # no fixed port 8787
         yield c
 
 

@@ -656,7 +656,9 @@ def local_cluster(n_workers: int | None = None, **kwargs):
     saved = {k: os.environ.pop(k) for k in WORKER_UNSET_ENV if k in os.environ}
     try:
         with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": None for k in WORKER_UNSET_ENV}):
-            opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port, not 8787
+            opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                        scheduler_kwargs={"dashboard_address": ":0"})
             return LocalCluster(**{**opts, **kwargs})
     finally:
         os.environ.update(saved)
