@@ -8,7 +8,10 @@ What it does, all on the loopback interface and bounded in count and time:
 1. starts `panel serve app` on 127.0.0.1 (a free port) in its own process group, with small
    `--check-unused-sessions` / `--unused-session-lifetime` so closed sessions are discarded quickly,
    and waits for `/liveness`;
-2. opens N sessions with `bokeh.client.pull_session` (each builds the app, as a browser tab would);
+2. opens N sessions with `bokeh.client.pull_session`, --open-concurrency at a time (each builds
+   the app on the server, as a browser tab does), and tells the server each one is rendered
+   (Bokeh's DocumentReady event, as BokehJS does); every session then reads the server's messages
+   continuously on its own thread, like a browser tab;
 3. in every session, repeatedly sets the ω1 value (the slider's number box, as a user typing a
    value) and measures the update latency: from setting the value until the summary in that
    session's document changes. Each session stops after --duration seconds or --max-updates
@@ -18,9 +21,11 @@ What it does, all on the loopback interface and bounded in count and time:
 5. reports p50/p95/max latency, updates, errors and the server's RSS (the process and its
    children): idle, with the sessions open, at the end of the load, peak, and after the sessions
    were closed and the server had discarded them (it logs its session count once a second);
+   with --rounds R, steps 2-5 run R times against the same server (memory must level off);
 6. stops the server (SIGTERM to its group, SIGKILL after 10 s).
 
-Exit code 0 when there were no errors. `tests/test_load.py` (marked slow) runs it for ~15 s.
+Exit code 0 when there were no errors. `tests/test_load.py` (marked slow) runs 2 rounds of
+20 sessions × 15 s.
 
 Finding the widgets: by stable hooks on the Bokeh models, a tag or CSS class the app sets
 (ω1 slider: tag "omega1" or class "ws-w-omega1_deg_s"; summary pane: tag "summary" or class
@@ -203,95 +208,144 @@ class SessionStats:
     open_s: float = float("nan")
     latencies: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
-    done: threading.Event = field(default_factory=threading.Event)
 
 
 def _text(model) -> str:
     return str(getattr(model, "text", ""))
 
 
-def wait_for(session, predicate, timeout: float) -> bool:
-    """Run the session's client loop until ``predicate()`` holds (True) or ``timeout`` s pass (False).
+def announce_document_ready(doc) -> None:
+    """Tell the server the page is rendered, as BokehJS does once a browser has built the document.
 
-    ``session.force_roundtrip()`` cannot be used to wait for server updates: while it waits for its
-    reply, bokeh.client (3.9) drops every other incoming message, PATCH-DOC included. This runs the
-    connection's own loop instead (``_loop_until``, as ``loop_until_closed`` does), so each patch
-    from the server is applied as it arrives and the predicate is checked after each one.
+    Panel marks the session loaded on this event (``pn.state.loaded``, ``pn.state.onload``); until
+    then ``pn.io.unlocked()`` does not hold events, and an app that changes Bokeh models from a
+    background task gets "_pending_writes should be non-None" errors. A bokeh.client session that
+    skips this is not a faithful stand-in for a browser tab.
     """
-    conn = session._connection
-    loop = conn._loop
-    expired: list[bool] = []
+    from bokeh.document.events import MessageSentEvent
+    from bokeh.events import DocumentReady
 
-    def expire():
-        expired.append(True)
-        loop.stop()
-
-    handle = loop.call_later(timeout, expire)
-    try:
-        conn._loop_until(lambda: predicate() or not session.connected)
-    finally:
-        loop.remove_timeout(handle)
-    return not expired and predicate()
+    doc.callbacks.trigger_on_change(MessageSentEvent(doc, "bokeh_event", DocumentReady()))
 
 
-def run_session(stats: SessionStats, url: str, start: threading.Barrier, stop_at: list[float],
-                max_updates: int, update_timeout: float, think_s: float,
-                close_event: threading.Event) -> None:
-    from bokeh.client import pull_session
+class SessionDriver:
+    """One client session, driven like a browser tab: its thread keeps reading the server's
+    messages all the time (the session's own IOLoop), and everything that touches the session's
+    document runs on that loop, as callbacks.
 
-    session = None
-    try:
-        t0 = time.perf_counter()
-        session = pull_session(url=url)
-        stats.open_s = time.perf_counter() - t0
-        spinner, summary, alerts = find_models(session.document)
-    except Exception as exc:  # noqa: BLE001 - every failure is an error in the report
-        stats.errors.append(f"open: {exc!r}")
-        stats.done.set()
-        start.abort()
-        if session is not None:
-            session.close()
-        return
-    try:
-        start.wait(timeout=600)
-    except threading.BrokenBarrierError:
-        stats.done.set()
-        session.close()
-        return
-    # distinct ω1 values (deg/s) per session, each different from the one before
-    values = [round(0.4 + 0.1 * ((stats.index * 7 + k * 3) % 16), 2) for k in range(16)]
-    k = 0
-    try:
-        while time.monotonic() < stop_at[0] and len(stats.latencies) < max_updates:
-            new = values[k % len(values)]
-            k += 1
-            if abs(new - float(spinner.value or 0)) < 1e-9:
-                continue
-            before = _text(summary)
-            t0 = time.perf_counter()
-            spinner.value = new
-            spinner.lookup("value_throttled")._set(spinner, None, new)  # what the browser sends on commit (readonly in Python)
-            if wait_for(session, lambda: _text(summary) != before, update_timeout):
-                stats.latencies.append(time.perf_counter() - t0)
-            elif not session.connected:
-                raise ConnectionError("session disconnected")
-            else:
-                stats.errors.append(f"update to ω1 = {new} timed out after {update_timeout:g} s")
-                break  # the connection's read loop was interrupted: stop this session
-            for a in alerts:
-                if "alert-danger" in (a.css_classes or []) and a.visible:
-                    stats.errors.append(f"error banner after ω1 = {new}: {_text(a)[:200]}")
-                    break
-            time.sleep(think_s)
-    except Exception as exc:  # noqa: BLE001
-        stats.errors.append(f"load: {exc!r}")
-    finally:
-        stats.done.set()
-        close_event.wait(timeout=600)  # all sessions close together, so memory is measured under load
+    Why not ``session.force_roundtrip()`` in a polling loop: while bokeh.client (3.9) waits for a
+    reply it drops every other incoming message, PATCH-DOC included; and a client that does not read
+    between polls lets the server's socket back up, which is not how a browser behaves.
+    """
+
+    def __init__(self, stats: SessionStats, url: str, max_updates: int, update_timeout: float, think_s: float,
+                 open_gate: threading.Semaphore | None = None):
+        self.stats, self.url = stats, url
+        self.open_gate = open_gate or threading.Semaphore(1_000)
+        self.max_updates, self.update_timeout, self.think_s = max_updates, update_timeout, think_s
+        self.opened, self.done = threading.Event(), threading.Event()
+        self.closing = False
+        self.session = self.loop = None
+        self.stop_at = float("inf")
+        self._pending = None  # (value, summary text before, t0, time-out handle)
+        self._k = 0
+        # distinct ω1 values (deg/s) per session; consecutive ones differ
+        self.values = [round(0.4 + 0.1 * ((stats.index * 7 + k * 3) % 16), 2) for k in range(16)]
+        self.thread = threading.Thread(target=self._main, daemon=True, name=f"session-{stats.index}")
+
+    # -- thread ------------------------------------------------------------------------------
+    def _main(self) -> None:
+        from bokeh.client import pull_session
+
         try:
-            session.close()
+            with self.open_gate:  # a few tabs open at a time: each page build holds the server's loop
+                t0 = time.perf_counter()
+                self.session = pull_session(url=self.url)
+                self.stats.open_s = time.perf_counter() - t0
+            self.spinner, self.summary, self.alerts = find_models(self.session.document)
+            self.loop = self.session._connection.io_loop
+            self.session.document.on_change(self._on_change)
+            announce_document_ready(self.session.document)
+        except Exception as exc:  # noqa: BLE001 - every failure is an error in the report
+            self.stats.errors.append(f"open: {exc!r}")
+            if self.session is not None:
+                self.session.close()
+            self.opened.set()
+            self.done.set()
+            return
+        self.opened.set()
+        conn = self.session._connection
+        try:
+            # Read continuously, as a browser does. Not conn.loop_until_closed(): bokeh.client's
+            # read loop awaits itself once per message, so a long-running loop ends in a
+            # RecursionError after a few hundred messages; restarting it every 100 unwinds the chain.
+            while conn.connected:
+                seen = [0]
+
+                def some_messages_or_closed(seen=seen):
+                    seen[0] += 1
+                    return seen[0] > 100 or not conn.connected
+
+                conn._loop_until(some_messages_or_closed)
         except Exception as exc:  # noqa: BLE001
-            stats.errors.append(f"close: {exc!r}")
+            self.stats.errors.append(f"client loop: {exc!r}")
+        if not self.closing:
+            self.stats.errors.append(f"disconnected by the server ({self.session.error_reason})")
+        self.done.set()
+
+    # -- called from the main thread (thread-safe: IOLoop.add_callback) -------------------------
+    def go(self, stop_at: float) -> None:
+        if self.loop is not None and not self.done.is_set():
+            self.loop.add_callback(self._go, stop_at)
+
+    def close(self) -> None:
+        self.closing = True
+        if self.loop is not None:
+            self.loop.add_callback(self.session.close)
+
+    # -- on the session's loop ---------------------------------------------------------------
+    def _go(self, stop_at: float) -> None:
+        self.stop_at = stop_at
+        self._next_update()
+
+    def _next_update(self) -> None:
+        if self.closing or time.monotonic() >= self.stop_at or len(self.stats.latencies) >= self.max_updates:
+            self.done.set()
+            return
+        new = self.values[self._k % len(self.values)]
+        self._k += 1
+        if abs(new - float(self.spinner.value or 0)) < 1e-9:
+            new = self.values[self._k % len(self.values)]
+            self._k += 1
+        before = _text(self.summary)
+        t0 = time.perf_counter()
+        self._pending = (new, before, t0, self.loop.call_later(self.update_timeout, self._on_timeout))
+        self.spinner.value = new
+        # what the browser sends when an edit is committed; readonly on the Python side
+        self.spinner.lookup("value_throttled")._set(self.spinner, None, new)
+
+    def _on_change(self, event) -> None:
+        if self._pending is None:
+            return
+        new, before, t0, handle = self._pending
+        if _text(self.summary) == before:
+            return
+        self.stats.latencies.append(time.perf_counter() - t0)
+        self.loop.remove_timeout(handle)
+        self._pending = None
+        for a in self.alerts:
+            if "alert-danger" in (a.css_classes or []) and a.visible:
+                self.stats.errors.append(f"error banner after ω1 = {new}: {_text(a)[:200]}")
+                break
+        self.loop.call_later(self.think_s, self._next_update)
+
+    def _on_timeout(self) -> None:
+        if self._pending is None:
+            return
+        new = self._pending[0]
+        self._pending = None
+        self.stats.errors.append(f"update to ω1 = {new} timed out after {self.update_timeout:g} s")
+        self.done.set()  # this session stops updating (it stays connected until closed)
 
 
 def percentile(xs: list[float], q: float) -> float:
@@ -307,40 +361,39 @@ def percentile(xs: list[float], q: float) -> float:
 # The run
 # ------------------------------------------------------------------------------------------------
 def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_updates: int, update_timeout: float,
-               think_s: float, check_ms: int, cleanup_timeout: float, log) -> dict:
+               think_s: float, check_ms: int, cleanup_timeout: float, open_concurrency: int, log) -> dict:
     out: dict = {"round": rnd}
     stats = [SessionStats(i) for i in range(sessions)]
-    start = threading.Barrier(sessions + 1)
-    stop_at = [float("inf")]
-    close_event = threading.Event()
     url = f"{server.url}/{server.app_name}"
-    threads = [threading.Thread(target=run_session, daemon=True,
-                                args=(s, url, start, stop_at, max_updates, update_timeout, think_s, close_event))
-               for s in stats]
+    gate = threading.Semaphore(open_concurrency)
+    drivers = [SessionDriver(st, url, max_updates, update_timeout, think_s, gate) for st in stats]
     t_open = time.perf_counter()
-    for t in threads:
-        t.start()
-    try:
-        start.wait(timeout=900)
-        broken = False
-    except threading.BrokenBarrierError:
-        broken = True
+    for d in drivers:
+        d.thread.start()
+    open_deadline = time.monotonic() + 1200
+    for d in drivers:
+        d.opened.wait(timeout=max(0.0, open_deadline - time.monotonic()))
     out["open_all_s"] = time.perf_counter() - t_open
     out["rss_sessions_open_mib"] = server.rss() / MIB
-    if not broken:
+    if all(d.opened.is_set() for d in drivers):
         log(f"round {rnd}: {sessions} sessions open in {out['open_all_s']:.1f} s, RSS "
             f"{out['rss_sessions_open_mib']:.0f} MiB; load for {duration:g} s")
-        stop_at[0] = time.monotonic() + duration
+        stop_at = time.monotonic() + duration
+        for d in drivers:
+            d.go(stop_at)
         time.sleep(duration)
+    else:
+        stats[0].errors.append("not every session opened within 1200 s")
     # wait for the updates still in flight (each is bounded by the update time-out)
     end_wait = time.monotonic() + update_timeout + 5
-    for st in stats:
-        st.done.wait(timeout=max(0.0, end_wait - time.monotonic()))
+    for d in drivers:
+        d.done.wait(timeout=max(0.0, end_wait - time.monotonic()))
     out["rss_end_of_load_mib"] = server.rss() / MIB
     log_mark = len(server.log_text())
-    close_event.set()
-    for t in threads:
-        t.join(timeout=30)
+    for d in drivers:
+        d.close()
+    for d in drivers:
+        d.thread.join(timeout=30)
     log(f"round {rnd}: sessions closed (RSS {server.rss() / MIB:.0f} MiB); waiting for the server to discard them")
     deadline = time.monotonic() + cleanup_timeout
     while time.monotonic() < deadline and server.session_count(since=log_mark) != 0:
@@ -361,7 +414,8 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
 
 def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, update_timeout: float = 60.0,
         think_s: float = 0.5, check_ms: int = 1000, lifetime_ms: int = 3000, num_threads: int = 4,
-        rounds: int = 1, cleanup_timeout: float = 60.0, app: Path = ROOT / "app", log=print) -> dict:
+        rounds: int = 1, open_concurrency: int = 2, cleanup_timeout: float = 60.0, app: Path = ROOT / "app",
+        log=print) -> dict:
     """Run the load test; returns the report (see ``format_report``). Bounded: every wait has a limit."""
     assert 1 <= sessions <= 200 and 0 < duration <= 3600 and 1 <= max_updates <= 100_000 and 1 <= rounds <= 10
     import_panel_models()
@@ -386,7 +440,7 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
         log(f"server up at {server.url} (pid {server.proc.pid}), RSS {report['rss_idle_mib']:.0f} MiB")
         for rnd in range(1, rounds + 1):
             per_round.append(_one_round(server, rnd, sessions, duration, max_updates, update_timeout, think_s,
-                                        check_ms, cleanup_timeout, log))
+                                        check_ms, cleanup_timeout, open_concurrency, log))
             errors += per_round[-1].pop("errors")
         sampling.set()
         report["rss_peak_mib"] = max(peak[0], server.rss()) / MIB
@@ -448,6 +502,7 @@ def main(argv=None) -> int:
     ap.add_argument("--update-timeout", type=float, default=60.0)
     ap.add_argument("--think", type=float, default=0.5, help="pause between a session's updates (s)")
     ap.add_argument("--num-threads", type=int, default=4, help="panel serve --num-threads (0: off)")
+    ap.add_argument("--open-concurrency", type=int, default=2, help="sessions opening at the same time")
     ap.add_argument("--rounds", type=int, default=1, help="open/load/close rounds against the same server")
     ap.add_argument("--check-unused-sessions", type=int, default=1000, help="ms")
     ap.add_argument("--unused-session-lifetime", type=int, default=3000, help="ms")
@@ -455,7 +510,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the report as JSON here")
     a = ap.parse_args(argv)
     r = run(sessions=a.sessions, duration=a.duration, max_updates=a.max_updates, update_timeout=a.update_timeout,
-            think_s=a.think, num_threads=a.num_threads, rounds=a.rounds, check_ms=a.check_unused_sessions,
+            think_s=a.think, num_threads=a.num_threads, rounds=a.rounds, open_concurrency=a.open_concurrency, check_ms=a.check_unused_sessions,
             lifetime_ms=a.unused_session_lifetime, app=a.app)
     print(format_report(r))
     if a.json:
