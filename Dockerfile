@@ -21,7 +21,7 @@ COPY wispsim/ wispsim/
 RUN pip install --no-cache-dir --require-virtualenv --no-deps . \
  && pip check
 
-# ---- runtime stage: the venv, the app directory and the entrypoint; nothing else ----------------
+# ---- runtime stage: the venv, the app and its assets, the entrypoint; nothing else ---------------
 FROM ${PYTHON_IMAGE}
 LABEL org.opencontainers.image.title="wispsim" \
       org.opencontainers.image.description="Flexible boom deployment from a rotating spacecraft: dashboard"
@@ -33,6 +33,7 @@ RUN groupadd --system --gid 10001 wispsim \
 COPY --from=build /opt/venv /opt/venv
 WORKDIR /opt/wispsim
 COPY app/ app/
+COPY assets/ assets/
 COPY docker/serve.sh docker/serve.sh
 
 # Defaults of every setting (docs/docker.md has the table); override with `docker run -e NAME=value`.

@@ -5,9 +5,10 @@
   exec-form HEALTHCHECK on the liveness endpoint, EXPOSE 5006, and installs the lock file;
 - the lock filter keeps exactly what the app needs (computed from the installed metadata);
 - the image's serve command (the CMD's entrypoint script, run as it is, with the image's ENV) serves
-  the repo's app: the health check passes, the page loads with no external hosts, a websocket from
-  a foreign origin is refused (403) and one from the default origin is accepted (101), and SIGTERM
-  stops the whole process group within a few seconds.
+  the image's files (the final stage's COPYs, laid out in a temporary WORKDIR): the health check
+  passes, the page and every resource it references load from this server (no external hosts),
+  a websocket from a foreign origin is refused (403) and one from the default origin is accepted
+  (101), and SIGTERM stops the whole process group within a few seconds.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -301,24 +303,61 @@ def _ws_handshake(port: int, origin: str, token: str) -> tuple[int, str]:
     return int(head.split()[1]), head
 
 
+def _stage_workdir(dest: Path) -> Path:
+    """Lay out the image's WORKDIR from the final stage's COPY lines (as Docker would, honouring
+    .dockerignore and keeping symlinks), so the serve test sees only the files the image has."""
+    patterns = [ln.strip() for ln in (ROOT / ".dockerignore").read_text().splitlines()
+                if ln.strip() and not ln.startswith("#")]
+    final = _final()
+    workdir = _one(final, "WORKDIR").rstrip("/")
+    for ins in final:
+        if ins["instruction"] != "COPY" or "--from" in ins["value"]:
+            continue
+        *srcs, target = ins["value"].split()
+        target = target if target.startswith("/") else f"{workdir}/{target}"
+        assert target.startswith(workdir + "/"), f"COPY outside WORKDIR: {ins['value']}"
+        out = dest / target[len(workdir) + 1:]
+        for src in srcs:
+            path = ROOT / src
+            if path.is_dir():
+                for item in sorted(path.rglob("*")):
+                    rel = item.relative_to(ROOT).as_posix()
+                    if _dockerignore_excluded(rel, patterns) or (item.is_dir() and not item.is_symlink()):
+                        continue
+                    to = out / item.relative_to(path)
+                    to.parent.mkdir(parents=True, exist_ok=True)
+                    if item.is_symlink():
+                        to.symlink_to(os.readlink(item))
+                    else:
+                        shutil.copy2(item, to)
+            else:
+                to = out / path.name if target.endswith("/") else out
+                to.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, to)
+    return dest
+
+
 @pytest.fixture(scope="module")
 def image_server(tmp_path_factory):
     app_main = ROOT / "app" / "main.py"
     if not app_main.exists():
         pytest.skip("app/main.py does not exist yet")
     tmp = tmp_path_factory.mktemp("serve")
+    workdir = _stage_workdir(tmp / "workdir")
+    script = workdir / _entrypoint_script().relative_to(ROOT)
     port = _free_port()
     # The image's environment, from the Dockerfile's ENV, with the venv in place of /opt/venv,
     # a free loopback port (tests never listen on every interface) and temporary data paths.
     env = {k: v for k, v in os.environ.items() if not k.startswith(("WISPSIM_", "BOKEH_"))}
     env.update({k: v for k, v in _env(_final()).items() if k != "PATH"})
     env.update(PATH=f"{VENV_BIN}{os.pathsep}{os.environ['PATH']}", WISPSIM_PORT=str(port),
-               WISPSIM_ADDRESS="127.0.0.1", WISPSIM_LIBRARY=str(tmp / "library.sqlite3"),
-               WISPSIM_CACHE=str(tmp / "cache"))
+               WISPSIM_ADDRESS="127.0.0.1", WISPSIM_LIBRARY=str(tmp / "data" / "library.sqlite3"),
+               WISPSIM_CACHE=str(tmp / "data" / "cache"))
+    (tmp / "data").mkdir()
     log = open(tmp / "serve.log", "w+")
-    proc = subprocess.Popen([str(_entrypoint_script())], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen([str(script)], cwd=workdir, env=env, stdout=log, stderr=subprocess.STDOUT,
                             start_new_session=True)
-    info = {"proc": proc, "port": port, "env": env, "log": log}
+    info = {"proc": proc, "port": port, "env": env, "log": log, "workdir": workdir}
     try:
         yield info
     finally:
@@ -351,18 +390,24 @@ def test_image_serve_command_end_to_end(image_server):
     with urllib.request.urlopen(url, timeout=10) as r:
         assert r.status == 200 and json.load(r) == {"/liveness": True}
     # the deeper check (builds one app document) that docs/docker.md recommends for monitoring
-    with urllib.request.urlopen(url + "?endpoint=/app", timeout=30) as r:
+    with urllib.request.urlopen(url + "?endpoint=/app", timeout=90) as r:
         assert r.status == 200 and json.load(r) == {"/app": True}
 
     # 2. the app page: 200, and every resource is served by this server (no CDN, no web fonts)
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=60) as r:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=90) as r:
         assert r.status == 200
         html = r.read().decode()
     hosts = set(re.findall(r"(?:https?:)?//([A-Za-z0-9.-]+\.[A-Za-z]{2,})[/:\"']", html))
     hosts -= {"www.w3.org"}  # XML namespace names (SVG), never fetched
     assert not hosts, f"the page references external hosts: {sorted(hosts)}"
-    for ref in re.findall(r"(?:src|href)=\"([^\"]+)\"", html):
+    refs = re.findall(r"(?:src|href)=\"([^\"]+)\"", html)
+    assert refs
+    for ref in refs:  # every script, style sheet and icon comes from this server, and is there
+        if ref.startswith(("data:", "#")):
+            continue  # inline, nothing fetched
         assert not re.match(r"(?:[a-z]+:)?//", ref) or ref.startswith(f"http://127.0.0.1:{port}/"), ref
+        with urllib.request.urlopen(urllib.parse.urljoin(f"http://127.0.0.1:{port}/app", ref), timeout=30) as r:
+            assert r.status == 200, ref
     token = re.search(r'"token":\s*"([^"]+)"', html).group(1)
 
     # 3. websocket origins: a foreign one is refused, the default allowed one is accepted
