@@ -84,8 +84,12 @@ from scipy.linalg.lapack import dptsv
 from .chain import particle_masses, spring_moduli, stiffness_matrix
 from .result import Result
 
-RTOL = 1e-8
-METHOD = "Radau"
+RTOL = 1e-8  # for the scipy (reference) methods
+METHOD = "exponential"  # default: the exponential RK4 below; or any solve_ivp method ("Radau", "DOP853", ...)
+H_MAX_S = 10.0  # exponential integrator: largest step (outputs come from the dense formula)
+TOL = 1e-4  # exponential integrator: local error per step relative to the chain's largest deflection (rate)
+GROW, SAFETY = 2.0, 0.7  # step-size controller: largest growth per step, safety factor
+H_FIRST_S = 0.01  # first step of each segment (a stage switch sets off fast transients)
 
 
 class NonlinearError(RuntimeError):
@@ -131,14 +135,16 @@ class Stage:
     Cy: np.ndarray
     Kx_lin: np.ndarray  # (n, n) small-deflection stiffness C^T diag(KX) C
     Ky_lin: np.ndarray
+    modes: tuple = ()  # ((Omega, Phi, zeta) of the x plane, same for y): non-rotating chain, mass-normalised
 
     @classmethod
     def build(cls, n: int, rho: float, EI: float, EJ: float, L: float, zeta) -> "Stage":
         m = particle_masses(n, rho, L)[:n]
         Kx, Ky = stiffness_matrix(n, EI, L), stiffness_matrix(n, EJ, L)
         zx, zy = _plane_zetas(zeta, n)
-        return cls(n, L, m, spring_moduli(n, EI, L), spring_moduli(n, EJ, L),
-                   _modal_damping(Kx, m, zx), _modal_damping(Ky, m, zy), Kx, Ky)
+        (Cx, Ox, Px), (Cy, Oy, Py) = _modal_damping(Kx, m, zx), _modal_damping(Ky, m, zy)
+        return cls(n, L, m, spring_moduli(n, EI, L), spring_moduli(n, EJ, L), Cx, Cy, Kx, Ky,
+                   ((Ox, Px, zx), (Oy, Py, zy)))
 
     # --- geometry -------------------------------------------------------------------------------
     def links(self, x, y, xd, yd):
@@ -185,120 +191,128 @@ class Stage:
         n, m, L = self.n, self.m, self.L
         self._im = 1.0 / m
         self._tdiag = L * L * (1.0 / m + np.append(1.0 / m[1:], 0.0))  # tension matrix diagonal
-        self._im_next = 1.0 / m[1:]
+        self._mim_next = -1.0 / m[1:]
         C = np.zeros((2 * n, 2 * n))
         C[:n, :n], C[n:, n:] = self.Cx, self.Cy
         self._C = C
         self._zero_damping = not np.any(C)
 
-    def core(self, u, ud, w, wd, d, d_dot, d_ddot, damping=True):
-        """Exact relative accelerations in B.
+    def frame_matrix(self, w, wd):
+        """[A | B] (3 x 6) with c = A r + B rdot: A = skew(wdot) + skew(w)^2, B = 2 skew(w)."""
+        key = (w[0], w[1], w[2], wd[0], wd[1], wd[2])
+        if key != getattr(self, "_frame_key", None):
+            w1, w2, w3 = key[:3]
+            v1, v2, v3 = key[3:]
+            self._frame = np.array([
+                [-(w2 * w2 + w3 * w3), w1 * w2 - v3, w1 * w3 + v2, 0.0, -2.0 * w3, 2.0 * w2],
+                [w1 * w2 + v3, -(w1 * w1 + w3 * w3), w2 * w3 - v1, 2.0 * w3, 0.0, -2.0 * w1],
+                [w1 * w3 - v2, w2 * w3 + v1, -(w1 * w1 + w2 * w2), -2.0 * w2, 2.0 * w1, 0.0]])
+            self._frame_key = key
+        return self._frame
 
-        Returns (rdd, R, Rd, c), each (3, n): rddot_k, r_k, rdot_k and the frame terms
-        c_k = 2 w x rdot_k + wdot x r_k + w x (w x r_k) (so the inertial acceleration is rdd + c).
+    def core(self, y, w, wd, d, d_dot, d_ddot, damping=True):
+        """Exact relative accelerations in B for the state y = [x, y, xdot, ydot].
+
+        Returns (rdd (3, n), RR (6, n), c (3, n)): rddot_k; r_k (rows 0-2) and rdot_k (rows 3-5);
+        the frame terms c_k = 2 w x rdot_k + wdot x r_k + w x (w x r_k) (inertial acceleration
+        a_k = rdd_k + c_k).
         """
         if not hasattr(self, "_im"):
             self._prepare()
         n, L = self.n, self.L
-        U = u.reshape(2, n)
-        Ud = ud.reshape(2, n)
-        l = np.empty((3, n))  # link vectors l_k = r_k - r_{k+1}
-        ld = np.empty((3, n))
-        l[:2] = U
-        l[:2, :-1] -= U[:, 1:]
-        ld[:2] = Ud
-        ld[:2, :-1] -= Ud[:, 1:]
-        s2 = L * L - l[0] * l[0] - l[1] * l[1]
-        if s2.min() <= 0.0:
+        Y4 = y.reshape(4, n)
+        LL = np.empty((6, n))  # link vectors l_k = r_k - r_{k+1} (rows 0-2) and their rates (rows 3-5)
+        LL[0:2] = Y4[0:2]
+        LL[3:5] = Y4[2:4]
+        LL[0:2, :-1] -= Y4[0:2, 1:]
+        LL[3:5, :-1] -= Y4[2:4, 1:]
+        s2 = L * L - LL[0] * LL[0] - LL[1] * LL[1]
+        if not s2.min() > 0.0:
             raise NonlinearError("a link turned 90 degrees to the b3 axis: the chain folded (far outside "
                                  "the range of any beam model)")
-        s = np.sqrt(s2)
-        l[2] = s
-        ld[2] = -(l[0] * ld[0] + l[1] * ld[1]) / s
-        R = np.empty((3, n))
-        Rd = np.empty((3, n))
-        R[:2] = U
-        Rd[:2] = Ud
-        R[2] = np.cumsum(s[::-1])[::-1] + d
-        Rd[2] = np.cumsum(ld[2, ::-1])[::-1] + d_dot
-        # frame terms: c = 2 W rd + (Wd + W W) r with W = skew(w)
-        w1, w2, w3 = w
-        v1, v2, v3 = wd
-        A = np.array([[-(w2 * w2 + w3 * w3), w1 * w2 - v3, w1 * w3 + v2],
-                      [w1 * w2 + v3, -(w1 * w1 + w3 * w3), w2 * w3 - v1],
-                      [w1 * w3 - v2, w2 * w3 + v1, -(w1 * w1 + w2 * w2)]])
-        B = np.array([[0.0, -2.0 * w3, 2.0 * w2], [2.0 * w3, 0.0, -2.0 * w1], [-2.0 * w2, 2.0 * w1, 0.0]])
-        c = A @ R
-        c += B @ Rd
-        # springs: rotation vectors phi_i = h c_i, c_i = a_i x b_i, a_i = e_{i+1} (e_{n+1} = b3), b_i = e_i
-        e = l / L
-        a = np.empty((3, n))
-        a[:, :-1] = e[:, 1:]
-        a[:, -1] = (0.0, 0.0, 1.0)
-        cx = a[1] * e[2] - a[2] * e[1]
-        cy = a[2] * e[0] - a[0] * e[2]
-        cz = a[0] * e[1] - a[1] * e[0]
-        Cdot = np.einsum("ij,ij->j", a, e)
-        C2 = Cdot * Cdot
-        wv = (cx * cx + cy * cy + cz * cz) / C2
-        g, p = _g_and_p(wv)
-        h = g / Cdot
-        px = self.KY * cx  # P c, P = diag(KY, KX, 0): thetax = phi.b2 (KX), thetay = -phi.b1 (KY)
-        py = self.KX * cy
-        q = -(h * p / C2) * (px * cx + py * cy)
+        sk = np.sqrt(s2)
+        LL[2] = sk
+        LL[5] = -(LL[0] * LL[3] + LL[1] * LL[4]) / sk
+        l, ld = LL[:3], LL[3:]
+        RR = np.empty((6, n))  # positions and velocities in B
+        RR[0:2] = Y4[0:2]
+        RR[3:5] = Y4[2:4]
+        RR[2, ::-1] = np.cumsum(sk[::-1])
+        RR[2] += d
+        RR[5, ::-1] = np.cumsum(LL[5, ::-1])
+        RR[5] += d_dot
+        c = self.frame_matrix(w, wd) @ RR
+        # springs: rotation vectors phi_i = h c_i, c_i = a_i x e_i, a_i = e_{i+1} (e_{n+1} = b3)
+        E = l * (1.0 / L)
+        A3 = np.empty((3, n))
+        A3[:, :-1] = E[:, 1:]
+        A3[:, -1] = (0.0, 0.0, 1.0)
+        cr = np.empty((3, n))
+        np.subtract(A3[1] * E[2], A3[2] * E[1], out=cr[0])
+        np.subtract(A3[2] * E[0], A3[0] * E[2], out=cr[1])
+        np.subtract(A3[0] * E[1], A3[1] * E[0], out=cr[2])
+        Cd = np.vecdot(A3, E, axis=0)
+        C2 = Cd * Cd
+        g, p = _g_and_p(np.vecdot(cr, cr, axis=0) / C2)
+        h = g / Cd
+        px = self.KY * cr[0]  # P c with P = diag(KY, KX, 0): thetax = phi.b2 (KX), thetay = -phi.b1 (KY)
+        py = self.KX * cr[1]
+        q = (-h * p / C2) * (px * cr[0] + py * cr[1])
         hh = h * h
         px *= hh
         py *= hh
-        # dV/db = h^2 Pc x a + q a, dV/da = h^2 b x Pc + q b (modulo components along a, resp. b,
-        # which only change the link tensions; see docs/nonlinear.md)
-        G = q * a  # dV_i/db_i
-        G[0] += py * a[2]
-        G[1] -= px * a[2]
-        G[2] += px * a[1] - py * a[0]
-        dVa = q[:-1] * e[:, :-1]  # dV_{i-1}/da_{i-1}, a_{i-1} = e_i, for i = 2..n
-        eb = e[:, :-1]
-        dVa[0] -= eb[2] * py[:-1]
-        dVa[1] += eb[2] * px[:-1]
-        dVa[2] += eb[0] * py[:-1] - eb[1] * px[:-1]
-        G[:, 1:] += dVa
-        F = G * (-1.0 / L)  # F_k = -(G_k - G_{k-1})/L
-        F[:, 1:] += G[:, :-1] * (1.0 / L)
+        # dV_i/de_i = h^2 Pc x a + q a and dV_i/de_{i+1} = h^2 e_i x Pc + q e_i (each modulo its own
+        # argument: a component along e_k only changes the tension of link k; docs/nonlinear.md)
+        G = q * A3
+        G[0] += py * A3[2]
+        G[1] -= px * A3[2]
+        G[2] += px * A3[1] - py * A3[0]
+        Va = q * E
+        Va[0] -= E[2] * py
+        Va[1] += E[2] * px
+        Va[2] += E[0] * py - E[1] * px
+        G[:, 1:] += Va[:, :-1]
+        G *= 1.0 / L
+        F = -G  # F_k = -(G_k - G_{k-1})/L
+        F[:, 1:] += G[:, :-1]
         if damping and not self._zero_damping:
-            F[:2] -= (self._C @ ud).reshape(2, n)
+            F[:2] -= (self._C @ y[2 * n :]).reshape(2, n)
         bk = F * self._im
         bk -= c
         diff = bk.copy()
         diff[:, :-1] -= bk[:, 1:]
         diff[2, -1] -= d_ddot
-        rhs = -np.einsum("ij,ij->j", ld, ld) - np.einsum("ij,ij->j", l, diff)
+        rhs = -np.vecdot(ld, ld, axis=0) - np.vecdot(l, diff, axis=0)
         if n == 1:
             lam, info = rhs / self._tdiag, 0
         else:
-            off = -np.einsum("ij,ij->j", l[:, :-1], l[:, 1:]) * self._im_next
+            off = np.vecdot(l[:, :-1], l[:, 1:], axis=0) * self._mim_next
             _, _, lam, info = dptsv(self._tdiag, off, rhs)
         if info != 0:
             raise NonlinearError(f"link-tension system singular (LAPACK ptsv info {info})")
         force = lam * l
         force[:, 1:] -= force[:, :-1].copy()
         bk += force * self._im
-        return bk, R, Rd, c
+        return bk, RR, c
 
     def accelerations(self, u, ud, w, wd, d, d_dot, d_ddot, damping=True):
         """(rddot, r, rdot, c), each (n, 3) (see ``core``)."""
-        return tuple(a.T for a in self.core(u, ud, np.asarray(w, float), np.asarray(wd, float), d, d_dot,
-                                             d_ddot, damping))
+        rdd, RR, c = self.core(np.concatenate([u, ud]), np.asarray(w, float), np.asarray(wd, float), d, d_dot,
+                               d_ddot, damping)
+        return rdd.T, RR[:3].T, RR[3:].T, c.T
 
     def rhs(self, y, w, wd, d, d_dot, d_ddot, damping=True):
-        N = 2 * self.n
-        rdd = self.core(y[:N], y[N:], w, wd, d, d_dot, d_ddot, damping)[0]
-        return np.concatenate((y[N:], rdd[:2].ravel()))
+        rdd = self.core(y, w, wd, d, d_dot, d_ddot, damping)[0]
+        return np.concatenate((y[2 * self.n :], rdd[0], rdd[1]))
 
-    def root_moment(self, u, ud, w, wd, d, d_dot, d_ddot, exit_offset, damping=True):
-        """Eq. 52 exact: sum_k (r_k - r b3) x m_k a_k, a_k = rddot_k + c_k. Returns the 3-vector."""
-        rdd, r, _, c = self.accelerations(u, ud, w, wd, d, d_dot, d_ddot, damping)
-        rR = r.copy()
-        rR[:, 2] -= exit_offset
-        return np.sum(_cross(rR, self.m[:, None] * (rdd + c)), axis=0)
+    def root_moment(self, y, w, wd, d, d_dot, d_ddot, exit_offset, damping=True):
+        """Eq. 52 exact: sum_k (r_k - r b3) x m_k a_k, a_k = rddot_k + c_k. Returns the 3-vector (B)."""
+        rdd, RR, c = self.core(y, np.asarray(w, float), np.asarray(wd, float), d, d_dot, d_ddot, damping)
+        rR = RR[:3].copy()
+        rR[2] -= exit_offset
+        f = self.m * (rdd + c)
+        return np.array([np.dot(rR[1], f[2]) - np.dot(rR[2], f[1]), np.dot(rR[2], f[0]) - np.dot(rR[0], f[2]),
+                         np.dot(rR[0], f[1]) - np.dot(rR[1], f[0])])
 
     def jacobi_integral(self, u, ud, w, d):
         """T2 - T0 + V in B (fixed d, constant w): 1/2 sum m |rdot|^2 - 1/2 sum m |w x r|^2 + V."""
@@ -321,6 +335,41 @@ class Stage:
         return J
 
 
+def modal_eigensystem(st: "Stage"):
+    """Eigenvalues and eigenvectors (lam, V, Vi) of ``st.linear_jacobian()`` in closed form.
+
+    Each mode (Omega, phi, zeta) of a plane is the damped oscillator q'' + 2 zeta Omega q' + Omega^2 q = 0
+    with eigenvalues lam = -zeta Omega +/- i Omega sqrt(1 - zeta^2) and eigenvectors [phi; lam phi];
+    the inverse uses phi^T M (mass-normalised modes). No general eigensolver is needed.
+    """
+    n = st.n
+    N4 = 4 * n
+    V = np.zeros((N4, N4), complex)
+    Vi = np.zeros((N4, N4), complex)
+    lam = np.zeros(N4, complex)
+    col = 0
+    for plane, (Om, Phi, zeta) in enumerate(st.modes):
+        PhiTM = Phi.T * st.m[None, :]
+        pos = slice(plane * n, (plane + 1) * n)
+        vel = slice(2 * n + plane * n, 2 * n + (plane + 1) * n)
+        root = np.sqrt((1.0 - zeta * zeta).astype(complex))
+        lp = -zeta * Om + 1j * Om * root
+        lm = -zeta * Om - 1j * Om * root
+        den = lm - lp
+        for j in range(n):
+            for lv, sgn in ((lp[j], 0), (lm[j], 1)):
+                c = col + 2 * j + sgn
+                lam[c] = lv
+                V[pos, c] = Phi[:, j]
+                V[vel, c] = lv * Phi[:, j]
+            Vi[col + 2 * j, pos] = lm[j] / den[j] * PhiTM[j]
+            Vi[col + 2 * j, vel] = -1.0 / den[j] * PhiTM[j]
+            Vi[col + 2 * j + 1, pos] = -lp[j] / den[j] * PhiTM[j]
+            Vi[col + 2 * j + 1, vel] = 1.0 / den[j] * PhiTM[j]
+        col += 2 * n
+    return lam, V, Vi
+
+
 def _plane_zetas(zeta, n):
     z = np.atleast_1d(np.asarray(zeta, float))
     if z.size == 1:
@@ -336,7 +385,126 @@ def _modal_damping(K, m, zeta_plane):
     lam, phi = eigh(K, np.diag(m))
     Om = np.sqrt(np.maximum(lam, 0.0))
     Mphi = m[:, None] * phi
-    return (Mphi * (2.0 * zeta_plane * Om)) @ Mphi.T
+    return (Mphi * (2.0 * zeta_plane * Om)) @ Mphi.T, Om, phi
+
+
+# ------------------------------------------------------------------------------------------------
+# Exponential Runge-Kutta integrator (Hochbruck & Ostermann 2005, stiff order 4)
+# ------------------------------------------------------------------------------------------------
+def _phi123(z):
+    """phi_0..phi_3 of complex z (elementwise): exp(z), (e^z - 1)/z, (e^z - 1 - z)/z^2, ...
+
+    Closed forms for |z| >= 0.1, Taylor series (12 terms, truncation < 1e-16) below."""
+    z = np.asarray(z, complex)
+    small = np.abs(z) < 0.1
+    zs = np.where(small, 1.0, z)
+    e = np.exp(z)
+    p1 = (np.exp(zs) - 1.0) / zs
+    p2 = (p1 - 1.0) / zs
+    p3 = (p2 - 0.5) / zs
+    if small.any():
+        zz = z[small]
+        s1 = np.ones_like(zz)
+        s2 = np.ones_like(zz)
+        s3 = np.ones_like(zz)
+        for j in range(11, -1, -1):  # k! phi_k(z) = 1 + z/(k+1) (1 + z/(k+2) (1 + ...))
+            s1 = s1 * zz / (j + 2) + 1.0
+            s2 = s2 * zz / (j + 3) + 1.0
+            s3 = s3 * zz / (j + 4) + 1.0
+        p1[small], p2[small], p3[small] = s1, s2 / 2.0, s3 / 6.0
+    return e, p1, p2, p3
+
+
+def _quantise(h, h_max):
+    """The largest h_max 2^(-k/4) <= h (step sizes from a fixed ladder reuse their coefficients)."""
+    k = math.ceil(-4.0 * math.log2(h / h_max) - 1e-9)
+    return h_max * 2.0 ** (-max(k, 0) / 4.0)
+
+
+class _Exponential:
+    """Fixed-step exponential RK4 for y' = J y + N(t, y), N = f - J y, in the eigenbasis of J.
+
+    J is the Jacobian of the exact right-hand side at the start of a segment (finite differences),
+    so the stiff, oscillatory linear part (all 2n chain modes, damping, frame terms at that time)
+    is propagated exactly whatever the step; the step only has to follow how N varies (the
+    forcing, the slow change of the inputs within the segment, the geometric nonlinearity).
+    Scheme: Hochbruck & Ostermann (2005), five stages, stiff order four.
+    """
+
+    def __init__(self, J=None, eigensystem=None):
+        if eigensystem is None:
+            lam, V = np.linalg.eig(J)
+            Vi = np.linalg.inv(V)
+        else:
+            lam, V, Vi = eigensystem
+        self.lam = lam
+        self.cond = float(np.abs(V).sum(0).max() * np.abs(Vi).sum(0).max())  # 1-norm condition number
+        # Real stacked forms (no complex or mixed-type BLAS calls, which are slow for small sizes):
+        # y = Re(V eta) = W @ eta.view(float); eta = Vi y  <=>  eta.view(float) = U @ y.
+        m = lam.size
+        self.W = np.empty((m, 2 * m))
+        self.W[:, 0::2], self.W[:, 1::2] = V.real, -V.imag
+        self.U = np.empty((2 * m, m))
+        self.U[0::2], self.U[1::2] = Vi.real, Vi.imag
+        self._coef: dict = {}
+
+    def to_modal(self, y):
+        return (self.U @ y).view(complex)
+
+    def to_physical(self, eta):
+        return self.W @ eta.view(float)
+
+    def coefficients(self, h):
+        key = round(h, 12)
+        c = self._coef.get(key)
+        if c is None:
+            e1, p1, p2, p3 = _phi123(h * self.lam)
+            eh, q1, q2, q3 = _phi123(0.5 * h * self.lam)
+            a52 = 0.5 * q2 - p3 + 0.25 * p2 - 0.5 * q3
+            a54 = 0.25 * q2 - a52
+            c = dict(e1=e1, eh=eh, a21=0.5 * q1, a31=0.5 * q1 - q2, a32=q2, a41=p1 - 2 * p2, a42=p2,
+                     a51=0.5 * q1 - 2 * a52 - a54, a52=a52, a54=a54,
+                     b1=p1 - 3 * p2 + 4 * p3, b4=-p2 + 4 * p3, b5=4 * p2 - 8 * p3)
+            if len(self._coef) > 256:
+                self._coef.clear()
+            self._coef[key] = c
+        return c
+
+    def step(self, N, t, eta, h):
+        """One step from modal state eta (complex) at t; N(t, y_real) -> nonlinear part (real)."""
+        c = self.coefficients(h)
+        W, U = self.W, self.U
+
+        def nu(tt, e):
+            return (U @ N(tt, W @ e.view(float))).view(complex)
+
+        n1 = nu(t, eta)
+        e2 = c["eh"] * eta
+        u2 = e2 + h * c["a21"] * n1
+        n2 = nu(t + 0.5 * h, u2)
+        u3 = e2 + h * (c["a31"] * n1 + c["a32"] * n2)
+        n3 = nu(t + 0.5 * h, u3)
+        u4 = c["e1"] * eta + h * (c["a41"] * n1 + c["a42"] * (n2 + n3))
+        n4 = nu(t + h, u4)
+        u5 = e2 + h * (c["a51"] * n1 + c["a52"] * (n2 + n3) + c["a54"] * n4)
+        n5 = nu(t + 0.5 * h, u5)
+        new = c["e1"] * eta + h * (c["b1"] * n1 + c["b4"] * n4 + c["b5"] * n5)
+        # u4 is a second-order approximation at t + h: new - u4 estimates the local error.
+        return new, new - u4, (eta, n1, n5, n4)
+
+    def dense(self, saved, h, theta):
+        """Solution at t + theta h inside an accepted step (continuous extension of order three).
+
+        N is replaced by its quadratic interpolant through (0, n1), (1/2, n5), (1, n4) and the
+        variation-of-constants integral is done exactly:
+        u(theta) = e^{theta Z} u + theta h [phi1 a0 + theta phi2 a1 + 2 theta^2 phi3 a2](theta Z).
+        At theta = 1 these are exactly the scheme's weights b1, b4, b5.
+        """
+        eta, n1, n5, n4 = saved
+        e, p1, p2, p3 = _phi123(theta * h * self.lam)
+        a1 = -3.0 * n1 + 4.0 * n5 - n4
+        a2 = 2.0 * n1 - 4.0 * n5 + 2.0 * n4
+        return self.to_physical(e * eta + theta * h * (p1 * n1 + theta * p2 * a1 + 2.0 * theta * theta * p3 * a2))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -349,6 +517,17 @@ class _Inputs:
     def __init__(self, prep):
         self.prep = prep
         self._cache: dict = {}
+
+    def prefetch(self, times, n: int):
+        """Evaluate the inputs at several times in one vectorised call (the stage times of a step)."""
+        ts = np.asarray(times, float)
+        omega, omega_dot = self.prep.spin(ts)
+        length, l_dot, l_ddot = self.prep.plan.kinematics(ts)
+        if len(self._cache) > 64:
+            self._cache.clear()
+        for i, t in enumerate(times):
+            self._cache[(t, n)] = (omega[i].copy(), omega_dot[i].copy(), float(self.prep.r + length[i] - n * self.prep.L),
+                                   float(l_dot[i]), float(l_ddot[i]))
 
     def __call__(self, t: float, n: int):
         key = (t, n)
@@ -394,13 +573,21 @@ def switch_state(y: np.ndarray, n_from: int, n_to: int) -> np.ndarray:
 class Model:
     """A scenario prepared for the nonlinear chain: stages, inputs, integrator settings."""
 
-    def __init__(self, scenario, rtol: float = RTOL, method: str = METHOD):
+    def __init__(self, scenario, rtol: float = RTOL, method: str = METHOD, h_max: float = H_MAX_S,
+                 tol: float = TOL, h_first: float = H_FIRST_S, linearisation: str = "modal"):
         from .simulate import Prepared
 
         self.scenario = scenario
         self.prep = Prepared(scenario)
         self.rtol = rtol
         self.method = method
+        self.h_max = h_max
+        self.tol = tol
+        self.h_first = h_first
+        self.linearisation = linearisation
+        self._modal_cache: dict = {}
+        self.n_steps = 0
+        self.n_rejected = 0
         self.rho = scenario.boom["mass_per_length_kg_m"]
         self.EI, self.EJ = scenario.bending_stiffness
         self.zeta = scenario.damping
@@ -432,7 +619,7 @@ class Model:
         zero3, zv = np.zeros(3), np.zeros(N)
 
         def f(u):
-            return st.core(u, zv, w, zero3, d, 0.0, 0.0, damping=False)[0][:2].ravel()
+            return st.core(np.concatenate([u, zv]), w, zero3, d, 0.0, 0.0, damping=False)[0][:2].ravel()
 
         def jac(u):
             hstep = 1e-7 * self.L
@@ -478,7 +665,8 @@ class Model:
         """States at the output times: (t (T,), n (T,), list of state vectors)."""
         prep = self.prep
         t_out = prep.t_out if t_out is None else np.asarray(t_out, float)
-        segs = _segments(prep)
+        t_stop = float(t_out[-1])
+        segs = [(a, min(b, t_stop), n, switch and b <= t_stop) for a, b, n, switch in _segments(prep) if a < t_stop]
         y = self.initial_state()
         states: list = [None] * len(t_out)
         n_out = np.zeros(len(t_out), int)
@@ -489,24 +677,94 @@ class Model:
             for j in at_a:
                 states[j] = y.copy()
             inner = sel[t_out[sel] > a]
-            st = self.stage(n)
-            kw = {}
-            if self.method in ("Radau", "BDF"):
-                kw["jac"] = st.linear_jacobian()
-            ev = t_out[inner]
-            if ev.size == 0 or ev[-1] < b:
-                ev = np.append(ev, b)
-            sol = solve_ivp(self.deriv, (a, b), y, method=self.method, t_eval=ev,
-                            args=(n,), rtol=self.rtol, atol=self._atol(n), **kw)
-            if not sol.success:
-                raise NonlinearError(f"nonlinear integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-            for k, j in enumerate(inner):
-                states[j] = sol.y[:, k]
+            if self.method == "exponential":
+                y = self._exponential_segment(a, b, n, y, t_out, inner, states)
+            else:
+                y = self._scipy_segment(a, b, n, y, t_out, inner, states)
             n_out[sel] = n
-            y = sol.y[:, -1]
             if switch:
                 y = switch_state(y, n, n + (1 if prep.plan.operation == "extrude" else -1))
         return t_out, n_out, states
+
+    def jacobian(self, t, y, n):
+        """Central-difference Jacobian of the state derivative at (t, y) for stage n."""
+        N = 4 * n
+        scale = self._atol(n) / (self.rtol * 1e-3) * 1e-5  # 1e-5 L for positions, 1e-5 L omega_1 for rates
+        J = np.empty((N, N))
+        for j in range(N):
+            yp, ym = y.copy(), y.copy()
+            yp[j] += scale[j]
+            ym[j] -= scale[j]
+            J[:, j] = (self.deriv(t, yp, n) - self.deriv(t, ym, n)) / (2 * scale[j])
+        return J
+
+    def _exponential_segment(self, a, b, n, y, t_out, inner, states):
+        if self.linearisation == "modal":
+            st = self.stage(n)
+            J = st.linear_jacobian()
+            ex = self._modal_cache.get(n)
+            if ex is None:
+                ex = self._modal_cache[n] = _Exponential(eigensystem=modal_eigensystem(st))
+        else:
+            J = self.jacobian(a, y, n)
+            ex = _Exponential(J)
+        if not ex.cond < 1e10:
+            raise NonlinearError(f"stage n = {n}: the linearised chain has an ill-conditioned eigenbasis "
+                                 f"(cond {ex.cond:.3g}); use method = 'Radau'")
+
+        def N(t, yy):
+            return self.deriv(t, yy, n) - J @ yy
+
+        outs = t_out[inner]
+        k = 0  # next output
+        eta = ex.to_modal(y)
+        N2 = 2 * n
+        atol = self._atol(n)
+        h = min(self.h_max, self.h_first)
+        t = a
+        while t < b - 1e-12 * max(1.0, abs(b)):
+            step = min(h, b - t)
+            self.inputs.prefetch((t, t + 0.5 * step, t + step), n)  # the times ex.step evaluates N at
+            new, est, saved = ex.step(N, t, eta, step)
+            yy = ex.to_physical(new)
+            err = ex.to_physical(est)
+            sp = atol[0] + self.tol * np.abs(yy[:N2]).max()
+            sv = atol[-1] + self.tol * np.abs(yy[N2:]).max()
+            ratio = max(np.abs(err[:N2]).max() / sp, np.abs(err[N2:]).max() / sv)
+            if not np.isfinite(ratio):
+                raise NonlinearError(f"nonlinear integration diverged in stage n = {n} at t = {t:.6g} s")
+            factor = min(GROW, max(0.2, SAFETY * ratio ** (-1.0 / 3.0))) if ratio > 0 else GROW
+            if ratio > 1.0:
+                self.n_rejected += 1
+                h = _quantise(step * factor, self.h_max)
+                continue
+            self.n_steps += 1
+            t_new = b if step == b - t else t + step
+            while k < len(outs) and outs[k] <= t_new:
+                theta = (outs[k] - t) / step
+                states[inner[k]] = yy.copy() if theta >= 1.0 else ex.dense(saved, step, theta)
+                k += 1
+            t, eta = t_new, new
+            if step == h or factor < 1.0:
+                h = _quantise(min(self.h_max, step * factor), self.h_max)
+        y = ex.to_physical(eta)
+        if not np.all(np.isfinite(y)):
+            raise NonlinearError(f"nonlinear integration diverged in stage n = {n} (t = {a:.6g} .. {b:.6g} s)")
+        return y
+
+    def _scipy_segment(self, a, b, n, y, t_out, inner, states):
+        st = self.stage(n)
+        kw = {"jac": st.linear_jacobian()} if self.method in ("Radau", "BDF") else {}
+        ev = t_out[inner]
+        if ev.size == 0 or ev[-1] < b:
+            ev = np.append(ev, b)
+        sol = solve_ivp(self.deriv, (a, b), y, method=self.method, t_eval=ev, args=(n,), rtol=self.rtol,
+                        atol=self._atol(n), **kw)
+        if not sol.success:
+            raise NonlinearError(f"nonlinear integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+        for k, j in enumerate(inner):
+            states[j] = sol.y[:, k]
+        return sol.y[:, -1]
 
     def outputs(self, t_out, n_out, states) -> Result:
         prep = self.prep
@@ -520,14 +778,8 @@ class Model:
         for i, (t, n, y) in enumerate(zip(t_out, n_out, states)):
             st = self.stage(int(n))
             inp = self.inputs(float(t), int(n))
-            N = 2 * n
-            X[i, :n], Y[i, :n] = y[:n], y[n:N]
-            rdd, R, _, c = st.core(y[:N], y[N:], *inp)
-            rR = R.copy()
-            rR[2] -= prep.r
-            acc = st.m * (rdd + c)
-            M[i] = (rR[1] * acc[2] - rR[2] * acc[1]).sum(), (rR[2] * acc[0] - rR[0] * acc[2]).sum(), \
-                (rR[0] * acc[1] - rR[1] * acc[0]).sum()
+            X[i, :n], Y[i, :n] = y[:n], y[n : 2 * n]
+            M[i] = st.root_moment(y, *inp, prep.r)
             omega[i], dd[i] = inp[0], inp[2]
         length = prep.plan.kinematics(t_out)[0]
         empty = np.zeros((T, 0))
@@ -538,7 +790,8 @@ class Model:
                       model="nonlinear", method="nonlinear")
 
 
-def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD) -> Result:
+def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD, h_max: float = H_MAX_S,
+                       tol: float = TOL) -> Result:
     """Simulate ``scenario`` with the exact chain. Same Result fields as the linear model
     (q, qdot are empty (T, 0): there are no modal coordinates)."""
     from .scenario import Scenario
@@ -546,8 +799,10 @@ def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD) -> Re
     if not isinstance(scenario, Scenario):
         scenario = Scenario.from_dict(scenario)
     start = time.perf_counter()
-    model = Model(scenario, rtol=rtol, method=method)
+    model = Model(scenario, rtol=rtol, method=method, h_max=h_max, tol=tol)
     result = model.outputs(*model.integrate())
     result.compute_time_s = time.perf_counter() - start
-    result.notes.append(f"nonlinear chain: {model.n_rhs} right-hand-side evaluations ({method}, rtol {rtol:g})")
+    how = (f"exponential RK4, tol {tol:g}, {model.n_steps} steps, {model.n_rejected} rejected"
+           if method == "exponential" else f"{method}, rtol {rtol:g}")
+    result.notes.append(f"nonlinear chain: {model.n_rhs} right-hand-side evaluations ({how})")
     return result
