@@ -123,11 +123,6 @@ class DeploymentPlan:
         step = 1 if self.operation == "extrude" else -1
         return self.n_initial + step * passed
 
-    def exit_distance(self, t, exit_offset):
-        """d(t): distance from O to P_{n+1}, d = r + l - nL."""
-        length, _, _ = self.kinematics(t)
-        return exit_offset + length - self.stage(t) * self.link_length
-
 
 def plan(dep: dict, link_length: float) -> DeploymentPlan:
     """Check a deployment block against the link length and work out its timing and stages."""
