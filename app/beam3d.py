@@ -26,8 +26,10 @@ def _box(s: float, top: float):
 
 
 class Beam3D:
-    def __init__(self, state, height: int = 470):
+    def __init__(self, state, height: int = 470, defer=None):
         self.state = state
+        self._defer = defer or (lambda fn: fn())
+        self._deferred = False
         self.fig = go.Figure(data=[
             go.Scatter3d(x=[], y=[], z=[], mode="lines+markers", name="boom (particles)",
                          line=dict(color="#1b3a5c", width=6), marker=dict(size=3, color="#1b3a5c")),
@@ -39,9 +41,8 @@ class Beam3D:
                          hoverinfo="skip"),
         ])
         self.fig.update_layout(
-            margin=dict(l=0, r=0, t=30, b=0), uirevision="keep", showlegend=True,
+            margin=dict(l=0, r=0, t=0, b=0), uirevision="keep", showlegend=True,
             legend=dict(x=0, y=1, bgcolor="rgba(255,255,255,0.6)", font=dict(size=10)),
-            title=dict(text="", x=0.02, y=0.98, font=dict(size=13)),
             scene=dict(aspectmode="manual", aspectratio=dict(x=0.6, y=0.6, z=1.6),
                        camera=dict(eye=dict(x=1.6, y=1.3, z=0.5), up=dict(x=0, y=0, z=1)),
                        xaxis=dict(title="b₁ (m)"), yaxis=dict(title="b₂ (m)"), zaxis=dict(title="b₃ (m)")),
@@ -53,6 +54,8 @@ class Beam3D:
         # plotly's default template is ~100 kB that the pane re-validates on every update: drop it
         self.figd["layout"].pop("template", None)
         self.figd["layout"].update(paper_bgcolor="white", font={"family": "system-ui, sans-serif", "size": 11})
+        self.caption = pn.pane.HTML("", sizing_mode="stretch_width", margin=(0, 10),
+                                    styles={"font-size": "13px", "color": "#1b3a5c"})
         self.pane = pn.pane.Plotly(self.figd, height=height, sizing_mode="stretch_width",
                                    config={"displaylogo": False, "responsive": True})
         self._static_for = None
@@ -87,8 +90,9 @@ class Beam3D:
         data[0].update(x=k * p[:, 0], y=k * p[:, 1], z=p[:, 2])
         data[1].update(x=np.array([k * p[0, 0]]), y=np.array([k * p[0, 1]]), z=np.array([p[0, 2]]))
         n = int(r.n_links[i])
-        self.figd["layout"]["title"] = {**self.figd["layout"].get("title", {}), "text": (
-            f"t = {r.t[i]:.0f} s · l = {r.length[i]:.1f} m · n = {n} · tip ({r.tip_x[i]:.3g}, {r.tip_y[i]:.3g}) m")}
+        # the caption is a separate pane: a changing plotly layout costs a fuller redraw per frame
+        self.caption.object = (f"<b>t = {r.t[i]:.0f} s</b> · l = {r.length[i]:.1f} m · n = {n} links · "
+                               f"tip x₁ = {r.tip_x[i]:.3g} m, y₁ = {r.tip_y[i]:.3g} m")
 
     def _redraw(self, *_, static=False):
         r = self.state.result
@@ -105,7 +109,18 @@ class Beam3D:
         self._redraw(static=True)
 
     def _on_change(self, *events):
-        self._redraw(static=any(e.name in ("result", "exaggeration") for e in events))
+        if any(e.name == "result" for e in events):
+            if not self._deferred:
+                self._deferred = True
+                self._defer(self._deferred_redraw)
+            return
+        if self._deferred:  # a redraw with the new ranges is on its way
+            return
+        self._redraw(static=any(e.name == "exaggeration" for e in events))
+
+    def _deferred_redraw(self):
+        self._deferred = False
+        self._redraw(static=True)
 
     def trace_data(self):
         """Boom coordinates currently shown (for tests)."""

@@ -34,16 +34,21 @@ class LibraryView:
         self.state = state
         self.store = store or LibraryStore()
         self.name = pn.widgets.TextInput(label="Name", placeholder="e.g. fig1 at 2 deg/s", max_length=200,
+                                         css_classes=["ws-lib-name"],
                                          sizing_mode="stretch_width")
         self.note = pn.widgets.TextAreaInput(label="Note", placeholder="what this run is for", max_length=4000,
+                                             css_classes=["ws-lib-note"],
                                              height=70, sizing_mode="stretch_width")
-        self.save_btn = pn.widgets.Button(label="Save current scenario", button_type="primary")
-        self.load_btn = pn.widgets.Button(label="Load selected", button_type="success", disabled=True)
+        self.save_btn = pn.widgets.Button(label="Save current scenario", button_type="primary",
+                                          css_classes=["ws-lib-save"])
+        self.load_btn = pn.widgets.Button(label="Load selected", button_type="success", disabled=True,
+                                          css_classes=["ws-lib-load"])
         self.refresh_btn = pn.widgets.Button(label="Refresh", button_type="light")
-        self.status = pn.pane.Alert("", alert_type="light", visible=False, sizing_mode="stretch_width")
+        self.status = pn.pane.Alert("", alert_type="light", visible=False, sizing_mode="stretch_width",
+                                    css_classes=["ws-lib-status"])
         self.table = pn.widgets.Tabulator(
             _frame([]), show_index=False, selectable=1, disabled=True, height=330, sizing_mode="stretch_width",
-            layout="fit_data_stretch", pagination=None, hidden_columns=["id"],
+            layout="fit_data_stretch", pagination=None, hidden_columns=["id"], css_classes=["ws-lib-table"],
             formatters={"peak M (N·m)": {"type": "money", "precision": 3, "symbol": ""},
                         "% allowable": {"type": "money", "precision": 1, "symbol": ""},
                         "peak tip (m)": {"type": "money", "precision": 4, "symbol": ""}},

@@ -206,7 +206,7 @@ class Controls:
     def sidebar(self):
         f = self.field
         return [
-            pn.Column(self.preset, pn.Row(self.reset), self.description, sizing_mode="stretch_width"),
+            pn.Column(f("preset"), pn.Row(self.reset), self.description, sizing_mode="stretch_width"),
             pn.Card(f("spin_kind"), f("omega1_deg_s"), f("omega2_deg_s"), f("omega3_deg_s"), f("rise_time_s"),
                     title="Spin of the base B", sizing_mode="stretch_width"),
             pn.Card(f("operation"), f("initial_length_m"), f("final_length_m"), f("profile"), f("fit_duration"),
@@ -256,11 +256,10 @@ def create_app():
         state.run_sync()  # a paper preset: cheap, so the page opens with the result already computed
 
     controls = Controls(state)
-    plots = TracePlots(state)
-    beam = Beam3D(state, height=430)
 
     # ---- status, progress, summary --------------------------------------------------------------
-    banner = pn.pane.Alert("", alert_type="info", visible=False, sizing_mode="stretch_width", margin=(0, 5))
+    banner = pn.pane.Alert("", alert_type="info", visible=False, sizing_mode="stretch_width", margin=(0, 5),
+                           css_classes=["ws-banner"])
     # always shown (toggling visibility re-lays out the page on every run): blue while streaming
     progress = pn.indicators.Progress(value=100, max=100, bar_color="success", height=8,
                                       sizing_mode="stretch_width", margin=(2, 10))
@@ -293,7 +292,14 @@ def create_app():
 
     state.param.watch(on_message, ["message", "message_kind"])
     state.param.watch(on_progress, ["progress", "running"])
-    state.param.watch(on_result, "result")
+    state.param.watch(on_result, "result")  # first: the numbers reach the browser before the plots
+
+    plots = TracePlots(state)
+    # the 3D scene is the costliest thing to redraw in the browser (WebGL): after a new result it is
+    # sent a moment after the summary and traces; Player steps redraw it at once
+    in_server = pn.state.curdoc is not None and pn.state.curdoc.session_context is not None
+    beam = Beam3D(state, height=430, defer=(lambda fn: pn.state.add_periodic_callback(fn, period=150, count=1))
+                  if in_server else None)
 
     # ---- player / 3D controls -------------------------------------------------------------------
     n0 = len(state.result.t) if state.result is not None else 2
@@ -306,9 +312,9 @@ def create_app():
     exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
 
     # ---- compare --------------------------------------------------------------------------------
-    pin_btn = pn.widgets.Button(label="Pin this run", button_type="default")
+    pin_btn = pn.widgets.Button(label="Pin this run", button_type="default", css_classes=["ws-pin"])
     clear_btn = pn.widgets.Button(label="Clear pins", button_type="light")
-    nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning")
+    nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning", css_classes=["ws-nl"])
     nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
     zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
     zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
@@ -324,12 +330,13 @@ def create_app():
 
     # ---- files ----------------------------------------------------------------------------------
     dl_csv = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.csv_text()), filename="wispsim-fig1.csv",
-                                     label="Download results (CSV)", button_type="primary",
+                                     label="Download results (CSV)", button_type="primary", css_classes=["ws-dl-csv"],
                                      sizing_mode="stretch_width")
     dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
                                       filename="wispsim-fig1.json", label="Download scenario (JSON)",
-                                      button_type="default", sizing_mode="stretch_width")
+                                      button_type="default", css_classes=["ws-dl-json"], sizing_mode="stretch_width")
     upload = pn.widgets.FileInput(accept=".json,application/json", multiple=False, sizing_mode="stretch_width",
+                                  css_classes=["ws-upload"],
                                   label="upload")
 
     def on_upload(event):
@@ -357,7 +364,7 @@ def create_app():
                                                       stylesheets=[CSS], css_classes=["ws-note"]), upload,
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
     traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
-    view3d = pn.Column(beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
+    view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
     single = pn.Column(
         pn.Row(progress, sizing_mode="stretch_width"),
         summary,
@@ -388,7 +395,7 @@ def create_app():
     on_result()
     if not pristine:
         pn.state.onload(state.run)  # a linked scenario may be long: stream it after the page is up
-    if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+    if in_server:
         library.start_polling()
     template.wispsim_state = state  # for tests / debugging
     return template

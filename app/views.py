@@ -138,8 +138,8 @@ class TracePlots:
             a = s["allowable_root_moment_Nm"]
             self.allow_src.data = {"t": [float(r.t[0]), float(r.t[-1])], "A": [a, a]}
             margin = 1.0 - s["root_moment_ratio"]
-            self.f_M.title.text = (f"Root moment M (N·m): peak {s['peak_root_moment_Nm']:.3g} = "
-                                   f"{100 * s['root_moment_ratio']:.1f} % of allowable {a:g} · margin {100 * margin:.0f} %")
+            self.f_M.title.text = (f"Root moment M (N·m) · peak {100 * s['root_moment_ratio']:.1f} % of "
+                                   f"allowable {a:g} · margin {100 * margin:.0f} %")
             self.f_M.title.text_color = "#c0392b" if margin < 0 else "#222222"
         self._gen = self.state.generation
         self._on_cursor()

@@ -1,0 +1,206 @@
+"""Browser tests: a real `panel serve app` subprocess, driven by Playwright on Debian's Chromium.
+
+Run in their own pytest process: `.venv/bin/pytest -m browser tests/browser` (Playwright's sync
+API and asyncio tests do not mix in one process). Without /usr/bin/chromium the tests are
+skipped with the reason, unless WISPSIM_REQUIRE_BROWSER=1, in which case they fail.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = ROOT / "test-artifacts"
+SERVER_START_TIMEOUT_S = 90
+
+
+def _require_chromium():
+    if os.path.exists(CHROMIUM) and os.access(CHROMIUM, os.X_OK):
+        return
+    reason = f"{CHROMIUM} not found: install Debian's chromium (apt-get install -y chromium) to run the browser tests"
+    if os.environ.get("WISPSIM_REQUIRE_BROWSER") == "1":
+        pytest.fail(reason + " (WISPSIM_REQUIRE_BROWSER=1)", pytrace=False)
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    _require_chromium()
+    return {
+        **browser_type_launch_args,
+        "executable_path": CHROMIUM,
+        "args": ["--no-sandbox", "--disable-dev-shm-usage", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--use-angle=swiftshader",
+                 "--enable-unsafe-swiftshader"],
+    }
+
+
+@pytest.fixture(scope="session")
+def browser_context_args(browser_context_args):
+    return {**browser_context_args, "viewport": {"width": 1366, "height": 768}, "accept_downloads": True}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory):
+    """`panel serve app` on a free port, in its own process group; the group is killed at the end."""
+    _require_chromium()
+    port = _free_port()
+    panel = pathlib.Path(sys.executable).parent / "panel"
+    panel_cmd = [str(panel)] if panel.exists() else [shutil.which("panel") or "panel"]
+    log_path = tmp_path_factory.mktemp("server") / "panel.log"
+    env = {**os.environ, "WISPSIM_LIBRARY": str(log_path.parent / "library.sqlite3"), "BOKEH_RESOURCES": "server"}
+    log = open(log_path, "w")
+    proc = subprocess.Popen(
+        panel_cmd + ["serve", "app", "--address", "127.0.0.1", "--port", str(port),
+                     "--allow-websocket-origin", f"127.0.0.1:{port}", "--liveness"],
+        cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    url = f"http://127.0.0.1:{port}/app"
+    deadline = time.time() + SERVER_START_TIMEOUT_S
+    while True:
+        if proc.poll() is not None:
+            log.close()
+            pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
+                break
+        except OSError:
+            if time.time() > deadline:
+                os.killpg(proc.pid, signal.SIGKILL)
+                pytest.fail(f"panel serve did not start in {SERVER_START_TIMEOUT_S} s:\n{log_path.read_text()}")
+            time.sleep(0.3)
+    yield {"url": url, "port": port, "log": log_path, "proc": proc}
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=10)
+    except (ProcessLookupError, subprocess.TimeoutExpired):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=10)
+    log.close()
+
+
+@pytest.fixture(scope="session")
+def artifacts():
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS
+
+
+class AppPage:
+    """A loaded dashboard page plus what the browser reported while it ran."""
+
+    def __init__(self, page, base_url):
+        self.page = page
+        self.base_url = base_url
+        self.console = []
+        self.requests = []
+        page.on("console", lambda m: self.console.append((m.type, m.text)))
+        page.on("pageerror", lambda e: self.console.append(("pageerror", str(e))))
+        page.on("request", lambda r: self.requests.append(r.url))
+
+    def open(self, query: str = "", timeout_ms: int = 30000):
+        with self.page.expect_console_message(lambda m: "Websocket connection 0 is now open" in m.text,
+                                              timeout=timeout_ms):
+            self.page.goto(self.base_url + query)
+        self.page.wait_for_function(f"() => ({self._PEAK_JS})() !== null", timeout=timeout_ms)
+        self.wait_idle()
+        return self
+
+    def wait_idle(self, timeout_ms: int = 20000):
+        self.page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                                    "Bokeh.documents[0].is_idle !== false", timeout=timeout_ms)
+
+    def errors(self):
+        return [m for m in self.console if m[0] in ("error", "pageerror")]
+
+    def text(self, selector: str) -> str:
+        return self.page.locator(selector).first.inner_text()
+
+    _PEAK_JS = """() => { const walk = (root) => { for (const e of root.querySelectorAll('*')) {
+          if (e.classList && e.classList.contains('ws-peak-M')) return e.textContent;
+          if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r !== null) return r; } } return null; };
+        return walk(document); }"""
+
+    def peak_M_text(self) -> str:
+        """The peak root moment shown in the summary card (4 significant digits)."""
+        return self.page.evaluate(self._PEAK_JS)
+
+    def wait_peak_is(self, want: str, timeout_ms: int = 30000) -> str:
+        self.page.wait_for_function(f"(want) => ({self._PEAK_JS})() === want", arg=want, timeout=timeout_ms)
+        return want
+
+    def wait_peak_not(self, old: str, timeout_ms: int = 30000) -> str:
+        self.page.wait_for_function(f"(old) => {{ const v = ({self._PEAK_JS})(); return v !== null && v !== old; }}",
+                                    arg=old, timeout=timeout_ms)
+        return self.peak_M_text()
+
+    def source(self, name: str) -> dict:
+        """Columns of the named Bokeh ColumnDataSource, as read in the browser's Bokeh document."""
+        return self.page.evaluate(
+            """(name) => {
+                for (const doc of Bokeh.documents) {
+                  for (const m of doc.all_models) {
+                    if (m.name === name && m.data !== undefined) {
+                      const out = {};
+                      for (const [k, v] of (m.data instanceof Map ? m.data.entries() : Object.entries(m.data)))
+                        out[k] = Array.from(v);
+                      return out;
+                    }
+                  }
+                }
+                return null;
+            }""", name)
+
+    def wait_boom_changes(self, before, timeout_ms: int = 30000):
+        """Wait until the boom trace of the 3D view differs from ``before``."""
+        deadline = time.time() + timeout_ms / 1000
+        while time.time() < deadline:
+            now = self.plotly_boom()
+            if now != before:
+                return now
+            self.page.wait_for_timeout(100)
+        raise AssertionError("the 3D view did not change")
+
+    def plotly_boom(self):
+        """x, y, z of the first trace (the boom) of the Plotly 3D view as held by the browser."""
+        return self.page.evaluate(
+            """() => {
+                for (const doc of Bokeh.documents) {
+                  for (const m of doc.all_models) {
+                    if (m.constructor.__name__ === 'PlotlyPlot' || (m.type && m.type.endsWith('PlotlyPlot'))) {
+                      const src = m.data_sources[0];
+                      const get = (k) => {
+                        const d = src.data instanceof Map ? src.data.get(k) : src.data[k];
+                        if (d === undefined) return null;
+                        const a = Array.from(d);  // columns hold one array per trace
+                        return a.length && (Array.isArray(a[0]) || ArrayBuffer.isView(a[0])) ? Array.from(a[0]) : a;
+                      };
+                      return {x: get('x'), y: get('y'), z: get('z')};
+                    }
+                  }
+                }
+                return null;
+            }""")
+
+
+@pytest.fixture
+def app(page, server):
+    return AppPage(page, server["url"])

@@ -1,0 +1,246 @@
+"""The dashboard in headless Chromium against a real `panel serve app` (see conftest.py)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+import statistics
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+import zlib
+
+import pytest
+
+import wispsim
+
+pytestmark = pytest.mark.browser
+
+BIN = __import__("pathlib").Path(sys.executable).parent
+FIG1_PEAK_M = f"{wispsim.simulate(wispsim.preset('fig1')).summary['peak_root_moment_Nm']:.4g}"
+UPDATE_TIMEOUT_MS = 30_000
+
+
+def _peak_for(omega1_deg_s: float, preset: str = "fig1") -> str:
+    scn = wispsim.preset(preset).with_overrides({"spin.omega_rad_s": [omega1_deg_s * math.pi / 180, 0.0, 0.0]})
+    return f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
+
+
+def _wait_peak_change(app, old: str, timeout_ms=UPDATE_TIMEOUT_MS) -> str:
+    return app.wait_peak_not(old, timeout_ms)
+
+
+def _type_value(app, pname: str, value):
+    box = app.page.locator(f".ws-w-{pname} input").first
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def _png_colours(path) -> int:
+    """Distinct RGB colours in a PNG (Pillow if present, else a minimal zlib decoder)."""
+    try:
+        from PIL import Image
+        with Image.open(path) as im:
+            return len(im.convert("RGB").getcolors(maxcolors=1 << 24) or [])
+    except ImportError:  # pragma: no cover
+        data = open(path, "rb").read()
+        pos, idat, width = 8, b"", 0
+        while pos < len(data):
+            n = int.from_bytes(data[pos:pos + 4], "big")
+            kind = data[pos + 4:pos + 8]
+            if kind == b"IHDR":
+                width = int.from_bytes(data[pos + 8:pos + 12], "big")
+            if kind == b"IDAT":
+                idat += data[pos + 8:pos + 8 + n]
+            pos += 12 + n
+        raw = zlib.decompress(idat)
+        # a sample of raw bytes is enough to tell blank from not blank
+        return len({raw[i:i + 3] for i in range(0, min(len(raw), 4 * width * 400), 3)})
+
+
+def _sources_summary(app):
+    live = app.source("live")
+    return live, len(live["t"])
+
+
+# ---------------------------------------------------------------------------------------------------
+def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server, artifacts):
+    app.open()
+    assert app.errors() == [], app.errors()
+    # Fig. 1 already computed: the summary and the plots' data
+    assert app.peak_M_text() == FIG1_PEAK_M
+    live, n = _sources_summary(app)
+    ref = wispsim.simulate(wispsim.preset("fig1"))
+    assert n == len(ref.t)
+    assert max(live["M"]) == pytest.approx(ref.summary["peak_root_moment_Nm"], rel=1e-12)
+    assert live["length"][0] == pytest.approx(15.0) and live["length"][-1] == pytest.approx(150.0)
+    boom = app.plotly_boom()
+    assert boom and len(boom["z"]) >= 3  # all particles of the 3D view
+    # offline: every request went to this server; the served HTML links no other host
+    hosts = {urllib.parse.urlparse(u).hostname for u in app.requests if u.startswith("http")}
+    assert hosts <= {"127.0.0.1"}, hosts
+    html = urllib.request.urlopen(server["url"], timeout=30).read().decode()
+    foreign = [u for u in re.findall(r"https?://[^\s\"'<>)]+", html) if "127.0.0.1" not in u and "localhost" not in u]
+    assert not foreign, foreign
+    # screenshots of the main view at laptop and desktop sizes, not blank
+    app.page.wait_for_timeout(500)
+    shot = artifacts / "main.png"
+    app.page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 30_000
+    assert _png_colours(shot) > 200
+    app.page.set_viewport_size({"width": 1920, "height": 1080})
+    app.page.wait_for_timeout(800)
+    app.page.screenshot(path=str(artifacts / "main-1920x1080.png"))
+    assert app.errors() == [], app.errors()
+
+
+def test_omega1_changes_the_peak_and_latency(app):
+    app.open()
+    assert app.peak_M_text() == FIG1_PEAK_M
+    latencies = []
+    # typed values (exact), each waited for
+    old = FIG1_PEAK_M
+    for value in (2.0, 1.5, 0.5):
+        t0 = time.perf_counter()
+        _type_value(app, "omega1_deg_s", value)
+        old = _wait_peak_change(app, old)
+        latencies.append(time.perf_counter() - t0)
+        assert old == _peak_for(value)
+    # a real drag of the slider handle: release -> updated summary
+    handle = app.page.locator(".ws-w-omega1_deg_s .noUi-handle").first
+    box = handle.bounding_box()
+    y = box["y"] + box["height"] / 2
+    app.page.mouse.move(box["x"] + box["width"] / 2, y)
+    app.page.mouse.down()
+    app.page.mouse.move(box["x"] + 60, y, steps=8)
+    t0 = time.perf_counter()
+    app.page.mouse.up()
+    dragged = _wait_peak_change(app, old)
+    drag_latency = time.perf_counter() - t0
+    shown = float(app.page.locator(".ws-w-omega1_deg_s input").first.input_value())
+    assert dragged == _peak_for(shown) and shown > 0.5
+    # rapid moves coalesce: only the last value's result stays on screen
+    for value in (2.2, 2.4, 2.6):
+        _type_value(app, "omega1_deg_s", value)
+    expected = _peak_for(2.6)
+    app.wait_peak_is(expected)
+    report = (f"\n[latency] slider/box -> updated summary, end to end in the browser: typed "
+              f"{', '.join(f'{1000 * x:.0f}' for x in latencies)} ms (median {1000 * statistics.median(latencies):.0f} ms); "
+              f"drag release {1000 * drag_latency:.0f} ms")
+    print(report)
+    sys.stderr.write(report + "\n")
+    assert app.errors() == [], app.errors()
+
+
+def test_fig2_preset_switches_to_retraction(app):
+    app.open()
+    app.page.locator(".ws-w-preset select").first.select_option(index=1)  # Fig. 2
+    app.page.get_by_text("retract → final l = 15 m").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    live = app.source("live")
+    assert live["length"][0] == pytest.approx(150.0) and live["length"][-1] == pytest.approx(15.0)
+    assert all(b <= a + 1e-9 for a, b in zip(live["length"], live["length"][1:]))
+    assert app.peak_M_text() == f"{wispsim.simulate(wispsim.preset('fig2')).summary['peak_root_moment_Nm']:.4g}"
+    assert "preset=fig2" in app.page.url  # the URL follows the scenario
+    assert app.errors() == []
+
+
+def test_player_advances_the_3d_view(app):
+    app.open()
+    before = app.plotly_boom()
+    app.page.locator(".ws-player button.first").first.click()
+    start = app.wait_boom_changes(before)
+    n0 = int(wispsim.simulate(wispsim.preset("fig1")).n_links[0])
+    assert len(start["z"]) == n0 + 2  # t = 0: all particles P1..P_{n+2}
+    app.page.locator(".ws-player button.play").first.click()
+    after = app.wait_boom_changes(start)
+    app.page.wait_for_timeout(1500)
+    app.page.locator(".ws-player button.pause").first.click()
+    later = app.plotly_boom()
+    assert max(later["z"]) > max(start["z"])  # the boom grows as the Player advances
+    cursor = app.page.evaluate("() => { const out = []; for (const m of Bokeh.documents[0].all_models) "
+                               "if (m.name === 'cursor') out.push(m.location); return out; }")
+    assert len(cursor) == 3 and len(set(cursor)) == 1 and cursor[0] > 0  # the shared time cursor moved
+    assert after and app.errors() == []
+
+
+def test_csv_download_equals_wispsim_run(app, tmp_path):
+    ref_path = tmp_path / "ref.csv"
+    subprocess.run([str(BIN / "wispsim"), "run", "fig1", "--out", str(ref_path)], check=True, capture_output=True)
+    app.open()
+    with app.page.expect_download(timeout=UPDATE_TIMEOUT_MS) as dl:
+        app.page.locator(".ws-dl-csv button, .ws-dl-csv a").first.click()
+    got_path = tmp_path / "got.csv"
+    dl.value.save_as(got_path)
+    ref = list(csv.reader(io.StringIO(ref_path.read_text())))
+    got = list(csv.reader(io.StringIO(got_path.read_text())))
+    assert got[0] == ref[0] and len(got) == len(ref) > 1000
+    for a, b in zip(got[1:], ref[1:]):
+        assert [float(x) for x in a] == [float(x) for x in b]
+    # the scenario JSON download validates and is the Fig. 1 scenario
+    with app.page.expect_download(timeout=UPDATE_TIMEOUT_MS) as dl:
+        app.page.locator(".ws-dl-json button, .ws-dl-json a").first.click()
+    j = tmp_path / "s.json"
+    dl.value.save_as(j)
+    assert wispsim.Scenario.from_json(j.read_bytes()) == wispsim.preset("fig1")
+
+
+def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
+    app.open()
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"deployment": {"v_max_m_s": "fast"}, "spin": {"omega_rad_s": [1, 2]}')
+    app.page.locator(".ws-upload input[type=file]").first.set_input_files(str(bad))
+    app.page.get_by_text("bad.json was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert app.peak_M_text() == FIG1_PEAK_M  # previous result kept
+    # still works: a later valid change updates the summary
+    _type_value(app, "omega1_deg_s", 2.0)
+    assert _wait_peak_change(app, FIG1_PEAK_M) == _peak_for(2.0)
+    # a valid upload loads (Fig. 2 from a file)
+    good = tmp_path / "mine.json"
+    good.write_text(wispsim.preset("fig2").with_overrides({"name": "mine"}).to_json())
+    app.page.locator(".ws-upload input[type=file]").first.set_input_files(str(good))
+    app.page.get_by_text("Loaded mine.json").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    app.page.get_by_text("retract → final l = 15 m").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert [m for m in app.errors() if "bad.json" not in m[1]] == []
+
+
+def test_url_scenario_round_trip_and_bad_link(app, server):
+    scn = wispsim.preset("fig1").with_overrides({"spin.omega_rad_s": [0.03, 0.0, 0.0], "deployment.hold_s": 200.0})
+    q = urllib.parse.urlencode({"preset": "fig1", "s": json.dumps({"spin": {"omega_rad_s": [0.03, 0.0, 0.0]},
+                                                                    "deployment": {"hold_s": 200.0}})})
+    app.open("?" + q)
+    want = f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
+    app.wait_peak_is(want)
+    app.open("?preset=fig1&s=" + urllib.parse.quote('{"spin": {"omega_rad_s": [9, 0, 0]}}'))
+    app.page.get_by_text("The scenario in the link was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    app.wait_peak_is(FIG1_PEAK_M)
+    assert app.errors() == []
+
+
+def test_library_save_and_load(app):
+    app.open()
+    _type_value(app, "omega1_deg_s", 2.0)
+    peak2 = _wait_peak_change(app, FIG1_PEAK_M)
+    app.page.get_by_text("Library", exact=True).first.click()
+    name = f"browser-test-{time.time():.0f}"
+    app.page.locator(".ws-lib-name input").first.fill(name)
+    app.page.locator(".ws-lib-name input").first.press("Tab")
+    app.page.locator(".ws-lib-save button").first.click()
+    app.page.get_by_text(f"Saved “{name}”").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    row = app.page.locator(".ws-lib-table .tabulator-row", has_text=name).first
+    row.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert peak2.split(".")[0] in row.inner_text()  # peak M listed
+    app.page.get_by_text("Single run", exact=True).first.click()
+    _type_value(app, "omega1_deg_s", 1.0)
+    _wait_peak_change(app, peak2)
+    app.page.get_by_text("Library", exact=True).first.click()
+    row.click()
+    app.page.locator(".ws-lib-load button").first.click()
+    app.page.get_by_text(f"Loaded “{name}”").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    app.page.get_by_text("Single run", exact=True).first.click()
+    app.wait_peak_is(peak2)
+    assert app.errors() == []
