@@ -67,6 +67,9 @@ def main() -> None:
         k = 200
         t_empty, _ = timed(lambda: client.gather([client.submit(sw.run_chunk, spec.base, [], pure=False)
                                                   for _ in range(k)]))
+        ci, ti = cpu(client), time.perf_counter()
+        time.sleep(5.0)
+        idle = (cpu(client) - ci) / (time.perf_counter() - ti)  # heartbeats, monitors: CPU-s per second
         c0 = cpu(client)
         t_dask, df_dask = timed(lambda: sw.sweep(spec, scheduler=client))
         c1 = cpu(client)
@@ -101,6 +104,8 @@ def main() -> None:
           + ("  (wall >> CPU: the machine is busy, wall-clock figures are not representative)" if busy else ""))
     print(f"LocalCluster start ({w} workers): {t_start:.2f} s (not in the figures above)")
     print(f"Dask per-task overhead: {t_empty / k * 1e3:.2f} ms per task (throughput of {k} empty chunks)")
+    print(f"idle cluster background: {idle:.3f} CPU-s per s (in the CPU ovh above: "
+          f"{idle * t_dask / n * 1e3:.2f} ms/scen of the chunks-of-{default_chunk} run)")
     print("stock LocalCluster: the nanny's MALLOC_TRIM_THRESHOLD_=65536 (wispsim.sweep.local_cluster unsets it)")
     print("CPU ovh = (CPU of client + scheduler + workers - in-process CPU) / scenarios;"
           " wall ovh = (wall x workers - in-process wall) / scenarios")
