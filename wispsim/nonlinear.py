@@ -574,7 +574,8 @@ class Model:
     """A scenario prepared for the nonlinear chain: stages, inputs, integrator settings."""
 
     def __init__(self, scenario, rtol: float = RTOL, method: str = METHOD, h_max: float = H_MAX_S,
-                 tol: float = TOL, h_first: float = H_FIRST_S, linearisation: str = "modal"):
+                 tol: float = TOL, h_first: float = H_FIRST_S, linearisation: str = "modal",
+                 linearised: bool = False):
         from .simulate import Prepared
 
         self.scenario = scenario
@@ -585,6 +586,8 @@ class Model:
         self.tol = tol
         self.h_first = h_first
         self.linearisation = linearisation
+        self.linearised = linearised  # True: integrate the exact linearisation instead (calibration, tests)
+        self._f0: dict = {}
         self._modal_cache: dict = {}
         self.n_steps = 0
         self.n_rejected = 0
@@ -607,8 +610,28 @@ class Model:
 
     def deriv(self, t, y, n):
         st = self.stage(n)
+        inp = self.inputs(t, n)
+        if self.linearised:
+            return self._linear_deriv(st, t, y, n, inp)
         self.n_rhs += 1
-        return st.rhs(y, *self.inputs(t, n))
+        return st.rhs(y, *inp)
+
+    def _linear_deriv(self, st, t, y, n, inp):
+        """The exact linearisation of the chain about the straight configuration (the paper's linear
+        theory with all 2n modes): f(t, 0) + central directional difference of f at 0 along y."""
+        key = (t, n)
+        f0 = self._f0.get(key)
+        if f0 is None:
+            if len(self._f0) > 64:
+                self._f0.clear()
+            f0 = self._f0[key] = st.rhs(np.zeros_like(y), *inp)
+            self.n_rhs += 1
+        size = np.abs(y[: 2 * n]).max()
+        if size == 0.0 and not np.any(y):
+            return f0
+        eps = 1e-5 * self.L / max(size, 1e-300)
+        self.n_rhs += 2
+        return f0 + (st.rhs(eps * y, *inp) - st.rhs(-eps * y, *inp)) / (2.0 * eps)
 
     def steady_state(self, t: float, n: int, tol: float = 1e-13, max_iter: int = 30) -> np.ndarray:
         """Nonlinear static equilibrium in B under omega(t) held steady (wdot = d_dot = d_ddot = 0):
@@ -634,14 +657,15 @@ class Model:
         J0 = jac(u)
         try:
             u = np.linalg.solve(J0, -f(u))  # the linear solution (f is affine in u to first order)
-            for _ in range(max_iter):
+            for _ in range(0 if self.linearised else max_iter):
                 r = f(u)
                 step = np.linalg.solve(jac(u), -r)
                 u = u + step
                 if np.max(np.abs(step)) <= tol * max(self.L, np.max(np.abs(u))):
                     break
             else:
-                raise NonlinearError("steady-spin equilibrium: Newton did not converge")
+                if not self.linearised:
+                    raise NonlinearError("steady-spin equilibrium: Newton did not converge")
         except np.linalg.LinAlgError:
             raise NonlinearError("no steady-spin equilibrium at t = 0 (the spun chain is singular); "
                                  "use initial_state = rest_undeformed") from None
@@ -766,6 +790,17 @@ class Model:
             states[j] = sol.y[:, k]
         return sol.y[:, -1]
 
+    def propagate(self, y0, n: int, t_eval) -> np.ndarray:
+        """States (len(t_eval), 4n) of stage n from y0 at t_eval[0] (no stage switch; inputs from the
+        scenario at those times). For tests and studies: e.g. the Jacobi integral from a deflected state."""
+        t_eval = np.asarray(t_eval, float)
+        states: list = [None] * len(t_eval)
+        states[0] = np.asarray(y0, float).copy()
+        inner = np.arange(1, len(t_eval))
+        seg = self._exponential_segment if self.method == "exponential" else self._scipy_segment
+        seg(float(t_eval[0]), float(t_eval[-1]), n, states[0], t_eval, inner, states)
+        return np.array(states)
+
     def outputs(self, t_out, n_out, states) -> Result:
         prep = self.prep
         T = len(t_out)
@@ -779,7 +814,14 @@ class Model:
             st = self.stage(int(n))
             inp = self.inputs(float(t), int(n))
             X[i, :n], Y[i, :n] = y[:n], y[n : 2 * n]
-            M[i] = st.root_moment(y, *inp, prep.r)
+            if self.linearised:  # the linearised Eq. 52 (directional central difference about 0)
+                size = np.abs(y[: 2 * n]).max()
+                eps = 1e-5 * self.L / max(size, 1e-300)
+                M[i] = st.root_moment(np.zeros_like(y), *inp, prep.r)
+                if size > 0:
+                    M[i] += (st.root_moment(eps * y, *inp, prep.r) - st.root_moment(-eps * y, *inp, prep.r)) / (2 * eps)
+            else:
+                M[i] = st.root_moment(y, *inp, prep.r)
             omega[i], dd[i] = inp[0], inp[2]
         length = prep.plan.kinematics(t_out)[0]
         empty = np.zeros((T, 0))
@@ -787,7 +829,7 @@ class Model:
                       tip_y=Y[:, 0], root_moment_1=M[:, 0], root_moment_2=M[:, 1], q=empty, qdot=empty.copy(),
                       x_particles=X, y_particles=Y, omega=omega, switch_times=prep.plan.switch_times,
                       deployment_duration=prep.plan.t_end, link_length=prep.L, exit_offset=prep.r,
-                      model="nonlinear", method="nonlinear")
+                      model="nonlinear", method="linearised" if self.linearised else "nonlinear")
 
 
 def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD, h_max: float = H_MAX_S,
