@@ -239,18 +239,8 @@ def test_example_spec_parses_and_its_first_rows_run():
         wispsim.simulate(spec.scenario(r))
 
 
-def test_the_module_is_callable_as_wispsim_sweep():
-    assert callable(sw) and sw.sweep is not None
-    pd.testing.assert_frame_equal(sw({"base": "fig1", "set": {"deployment.hold_s": 60.0},
-                                      "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0),
-                                  sw.sweep({"base": "fig1", "set": {"deployment.hold_s": 60.0},
-                                            "axes": [{"field": "spin.tilt", "values": [0.0]}]}, workers=0))
-
-
-def test_the_callable_module_still_pickles_by_reference():
-    import pickle
-
-    import cloudpickle
-
-    assert pickle.loads(pickle.dumps(sw)) is sw
-    assert cloudpickle.loads(cloudpickle.dumps(lambda: sw.MAX_SWEEP_ROWS))() == sw.MAX_SWEEP_ROWS
+def test_wispsim_sweep_is_the_entry_point():
+    frame = wispsim.sweep({"base": "fig1", "set": {"deployment.hold_s": 60.0},
+                           "axes": [{"field": "spin.tilt", "values": [0.0, 0.1]}]}, workers=0)
+    assert list(frame["status"]) == ["ok", "ok"]
+    assert frame["peak_tip_x_m"].iloc[1] > 0.1 > 1e-12 > frame["peak_tip_x_m"].iloc[0]  # axial spin whirls x1

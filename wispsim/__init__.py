@@ -4,7 +4,8 @@ from .presets import PRESETS, preset
 from .result import Result
 from .scenario import Scenario, ScenarioError
 from .simulate import SimulationError, concat_results, simulate, simulate_batch, simulate_stream
+from .sweep import sweep
 
 __all__ = ["simulate", "preset", "PRESETS", "Scenario", "ScenarioError", "SimulationError", "Result",
-           "simulate_stream", "simulate_batch", "concat_results"]
+           "simulate_stream", "simulate_batch", "concat_results", "sweep"]
 __version__ = "0.1.0"

@@ -26,7 +26,6 @@ has ``wispsim`` installed), so the per-task overhead is paid once per chunk.
 from __future__ import annotations
 
 import copy
-import copyreg
 import csv
 import hashlib
 import io
@@ -35,7 +34,6 @@ import json
 import math
 import os
 import sys
-import types
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -876,20 +874,3 @@ def envelope_grid(df, x_field: str, y_field: str, column: str):
 
 __all__ = ["sweep", "parse_spec", "load_spec", "SweepSpec", "Axis", "build_scenario", "run_chunk",
            "run_sweep_cli", "PSEUDO_FIELDS", "MAX_SWEEP_ROWS", "envelope_grid", "known_fields"]
-
-
-class _CallableModule(types.ModuleType):
-    """``wispsim.sweep`` is this module and also callable: ``wispsim.sweep(spec, ...)`` is ``sweep(spec, ...)``."""
-
-    def __call__(self, *args, **kwargs):
-        return sweep(*args, **kwargs)
-
-
-def _reduce_module(module):  # pickled by reference, like any module (cloudpickle dispatches on exact type)
-    import importlib
-
-    return importlib.import_module, (module.__name__,)
-
-
-copyreg.pickle(_CallableModule, _reduce_module)
-sys.modules[__name__].__class__ = _CallableModule
