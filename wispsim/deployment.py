@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -125,7 +126,16 @@ class DeploymentPlan:
 
 
 def plan(dep: dict, link_length: float) -> DeploymentPlan:
-    """Check a deployment block against the link length and work out its timing and stages."""
+    """Check a deployment block against the link length and work out its timing and stages.
+
+    Cached: the validator and the solver ask for the same plan (treat the result as read-only).
+    """
+    return _plan(tuple(sorted(dep.items())), float(link_length))
+
+
+@lru_cache(maxsize=256)
+def _plan(dep_items: tuple, link_length: float) -> DeploymentPlan:
+    dep = dict(dep_items)
     op = dep["operation"]
     l0 = dep["initial_length_m"]
     lf = l0 if op == "fixed" else dep["final_length_m"]
