@@ -117,6 +117,20 @@ class Server:
         except psutil.NoSuchProcess:
             return 0
 
+    def cpu_s(self) -> float:
+        """CPU seconds (user + system) used so far by the server and its children."""
+        import psutil
+
+        try:
+            p = psutil.Process(self.proc.pid)
+            total = 0.0
+            for q in [p, *p.children(recursive=True)]:
+                t = q.cpu_times()
+                total += t.user + t.system
+            return total
+        except psutil.NoSuchProcess:
+            return 0.0
+
     def log_text(self) -> str:
         self._log.flush()
         return self.log_path.read_text(errors="replace")
@@ -360,6 +374,11 @@ def percentile(xs: list[float], q: float) -> float:
 # ------------------------------------------------------------------------------------------------
 # The run
 # ------------------------------------------------------------------------------------------------
+def _own_cpu_s() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
 def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_updates: int, update_timeout: float,
                think_s: float, check_ms: int, cleanup_timeout: float, open_concurrency: int, log) -> dict:
     out: dict = {"round": rnd}
@@ -379,9 +398,14 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
         log(f"round {rnd}: {sessions} sessions open in {out['open_all_s']:.1f} s, RSS "
             f"{out['rss_sessions_open_mib']:.0f} MiB; load for {duration:g} s")
         stop_at = time.monotonic() + duration
+        cpu0, own0, t0 = server.cpu_s(), _own_cpu_s(), time.monotonic()
         for d in drivers:
             d.go(stop_at)
         time.sleep(duration)
+        wall = time.monotonic() - t0
+        out["server_cpu_cores"] = (server.cpu_s() - cpu0) / wall  # 1.0 = one core busy all the time
+        out["client_cpu_cores"] = (_own_cpu_s() - own0) / wall
+        out["machine_load_avg"] = os.getloadavg()[0]
     else:
         stats[0].errors.append("not every session opened within 1200 s")
     # wait for the updates still in flight (each is bounded by the update time-out)
@@ -462,6 +486,10 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
         throughput_updates_per_s=len(lat) / (duration * max(len(per_round), 1)),
         open_p50_s=percentile([r["open_p50_s"] for r in per_round], 0.5),
         open_max_s=max((r["open_max_s"] for r in per_round), default=float("nan")),
+        server_cpu_cores=last.get("server_cpu_cores", float("nan")),
+        client_cpu_cores=last.get("client_cpu_cores", float("nan")),
+        machine_load_avg=last.get("machine_load_avg", float("nan")),
+        cpu_count=os.cpu_count(),
         rss_sessions_open_mib=last.get("rss_sessions_open_mib", 0.0),
         rss_end_of_load_mib=last.get("rss_end_of_load_mib", 0.0),
         rss_after_cleanup_mib=last.get("rss_after_cleanup_mib", 0.0),
@@ -483,6 +511,9 @@ def format_report(r: dict) -> str:
         f"update latency p50 {r.get('latency_p50_s', nan):.2f} s, p95 {r.get('latency_p95_s', nan):.2f} s, "
         f"max {r.get('latency_max_s', nan):.2f} s",
         f"session open p50 {r.get('open_p50_s', nan):.2f} s, max {r.get('open_max_s', nan):.2f} s",
+        f"CPU during the load (cores busy): server {r.get('server_cpu_cores', nan):.2f}, this client "
+        f"{r.get('client_cpu_cores', nan):.2f}; machine load average {r.get('machine_load_avg', nan):.1f} "
+        f"on {r.get('cpu_count')} cores (other work on the machine slows both)",
         f"errors {r.get('errors', '?')}",
         f"server RSS MiB: idle {r.get('rss_idle_mib', 0):.0f}, sessions open {r.get('rss_sessions_open_mib', 0):.0f}, "
         f"end of load {r.get('rss_end_of_load_mib', 0):.0f}, peak {r.get('rss_peak_mib', 0):.0f}, "

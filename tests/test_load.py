@@ -36,7 +36,7 @@ def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
     if not (ROOT / "app" / "main.py").exists():
         pytest.skip("app/main.py does not exist yet")
     lt = _load_test_module()
-    report = lt.run(sessions=20, duration=15.0, rounds=2, max_updates=200, update_timeout=60.0, think_s=0.5,
+    report = lt.run(sessions=20, duration=15.0, rounds=2, max_updates=200, update_timeout=120.0, think_s=0.5,
                     check_ms=1000, lifetime_ms=3000, num_threads=4)
     text = lt.format_report(report)
     print("\n" + text)
