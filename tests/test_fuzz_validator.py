@@ -27,11 +27,11 @@ ALL_DOTTED = TOP_FIELDS + [f"{s}.{f}" for s in SECTIONS for f in FIELDS[s]]
 KNOWN_KEYS = TOP_FIELDS + SECTIONS + sorted({f for s in SECTIONS for f in FIELDS[s]})
 
 # ---- strategies --------------------------------------------------------------------------------
-# Python ints beyond the float range: see test_huge_python_ints_name_the_field (a known bug until fixed).
+# Python ints beyond the float range (from_dict; a 400-digit JSON literal parses to one too)
 BEYOND_FLOAT = [2**1024, -(2**1024), 10**400, 10**4000]
-huge_ints = st.sampled_from([10**20, -10**20, 2**63, 2**1000, -(2**1000), 10**300])
+huge_ints = st.sampled_from([10**20, -10**20, 2**63, 2**1000, -(2**1000), 10**300] + BEYOND_FLOAT)
 numbers = st.one_of(
-    st.integers(-(2**1000), 2**1000),
+    st.integers(),
     huge_ints,
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([0, -0.0, 1e-320, 5e-324, 1.7976931348623157e308, -1.7976931348623157e308,
