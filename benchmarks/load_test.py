@@ -190,13 +190,16 @@ def _hooked(model, hooks) -> bool:
 
 def find_models(doc):
     """(number box of the ω1 slider, summary pane, error-banner candidates) in a session document."""
-    from bokeh.models import Div, Spinner
+    from bokeh.models import Div, Slider, Spinner
 
     models = list(doc.models)
     spinner = summary = None
     for m in models:
         if spinner is None and _hooked(m, OMEGA1_HOOKS):
-            spinner = m if isinstance(m, Spinner) else next((r for r in m.references() if isinstance(r, Spinner)), None)
+            # the number box in the hooked container (the app listens to its value), else the slider
+            refs = [m, *m.references()]
+            spinner = (next((r for r in refs if isinstance(r, Spinner)), None)
+                       or next((r for r in refs if isinstance(r, Slider)), None))
         if summary is None and _hooked(m, SUMMARY_HOOKS):
             summary = m
     if spinner is None:  # structure: the Row with the "ω₁ (deg/s)" label and the slider's number box
