@@ -25,6 +25,15 @@ def _box(s: float, top: float):
     return xs, ys, zs
 
 
+def _nice(v: float) -> float:
+    """The next of 1, 2, 5 x 10^k at or above v (scene ranges change in steps, not every run)."""
+    e = 10.0 ** np.floor(np.log10(v))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * e >= v * (1 - 1e-12):
+            return float(m * e)
+    return float(10 * e)
+
+
 class Beam3D:
     def __init__(self, state, height: int = 470, defer=None):
         self.state = state
@@ -47,16 +56,19 @@ class Beam3D:
                        camera=dict(eye=dict(x=1.6, y=1.3, z=0.5), up=dict(x=0, y=0, z=1)),
                        xaxis=dict(title="b₁ (m)"), yaxis=dict(title="b₂ (m)"), zaxis=dict(title="b₃ (m)")),
         )
-        # The pane gets a plain dict built from the figure: with a go.Figure, Panel hooks plotly's
-        # batch_update messages, whose "undefined" sentinels for untouched traces Bokeh cannot
-        # serialise (panel 1.9.4). A dict update is re-diffed by the pane per data array instead.
-        self.figd = self.fig.to_dict()
-        # plotly's default template is ~100 kB that the pane re-validates on every update: drop it
-        self.figd["layout"].pop("template", None)
-        self.figd["layout"].update(paper_bgcolor="white", font={"family": "system-ui, sans-serif", "size": 11})
-        self.caption = pn.pane.HTML("", sizing_mode="stretch_width", margin=(0, 10),
-                                    styles={"font-size": "13px", "color": "#1b3a5c"})
-        self.pane = pn.pane.Plotly(self.figd, height=height, sizing_mode="stretch_width",
+        # an empty template: plotly's default one is ~100 kB, re-validated whenever the pane re-renders
+        self.fig.update_layout(template=go.layout.Template(), paper_bgcolor="white",
+                               font=dict(family="system-ui, sans-serif", size=11))
+        # fixed height, no wrapping: a caption that changes height would resize the WebGL canvas
+        self.caption = pn.pane.HTML("", sizing_mode="stretch_width", height=22, margin=(0, 10),
+                                    styles={"font-size": "13px", "color": "#1b3a5c", "white-space": "nowrap",
+                                            "overflow": "hidden", "text-overflow": "ellipsis"})
+        # Updates go out as plotly restyle / relayout messages (fig.plotly_restyle / plotly_update,
+        # which the pane forwards to Plotly.restyle in the browser) rather than re-rendering the pane:
+        # a re-render is a Plotly.react + resize that rebuilds the WebGL scene (shader compiles), far
+        # too slow per Player frame in software GL. No batch_update(): panel 1.9.4 forwards its
+        # "undefined" placeholders for untouched traces, which Bokeh cannot serialise.
+        self.pane = pn.pane.Plotly(self.fig, height=height, sizing_mode="stretch_width",
                                    config={"displaylogo": False, "responsive": True})
         self._static_for = None
         # one watcher: a new result and its cursor arrive in one batch and redraw once
@@ -70,25 +82,27 @@ class Beam3D:
         lateral = np.nanmax(np.abs(np.concatenate([r.x_particles.ravel(), r.y_particles.ravel(), [0.0]])))
         zmax = float(np.max(r.length) + r.exit_offset + r.link_length)
         s = max(2.0, 0.04 * zmax)  # base body side
-        w = max(1.25 * k * lateral, 0.08 * zmax, s)
+        w = _nice(max(1.25 * k * lateral, 0.08 * zmax, s))
         top = r.exit_offset
+        key = (s, w, top, zmax, k)
+        if key == self._static_for:  # same scene: no relayout (each one costs a WebGL scene rebuild)
+            return
+        self._static_for = key
         bx, by, bz = _box(s, top)
-        data, scene = self.figd["data"], self.figd["layout"]["scene"]
-        data[2].update(x=bx, y=by, z=bz)
         a = 0.8 * w
-        data[3].update(x=[0, a, None, 0, 0, None, 0, 0], y=[0, 0, None, 0, a, None, 0, 0],
-                       z=[0, 0, None, 0, 0, None, 0, 0.25 * zmax], text=["", "b₁", "", "", "b₂", "", "", "b₃"])
-        scene["xaxis"]["range"] = [-w, w]
-        scene["yaxis"]["range"] = [-w, w]
-        scene["zaxis"]["range"] = [top - 1.5 * s, zmax * 1.03]
-        scene["xaxis"]["title"] = {"text": f"b₁ (m, ×{k:g})"}
-        scene["yaxis"]["title"] = {"text": f"b₂ (m, ×{k:g})"}
+        self.fig.plotly_update(
+            restyle_data={"x": [bx, [0, a, None, 0, 0, None, 0, 0]], "y": [by, [0, 0, None, 0, a, None, 0, 0]],
+                          "z": [bz, [0, 0, None, 0, 0, None, 0, 0.25 * zmax]],
+                          "text": [[""] * 8, ["", "b₁", "", "", "b₂", "", "", "b₃"]]},
+            relayout_data={"scene.xaxis.range": [-w, w], "scene.yaxis.range": [-w, w],
+                           "scene.zaxis.range": [top - 1.5 * s, zmax * 1.03],
+                           "scene.xaxis.title.text": f"b₁ (m, ×{k:g})", "scene.yaxis.title.text": f"b₂ (m, ×{k:g})"},
+            trace_indexes=[2, 3])
 
     def _update_shape(self, r, i, k):
         p = r.shape(i)
-        data = self.figd["data"]
-        data[0].update(x=k * p[:, 0], y=k * p[:, 1], z=p[:, 2])
-        data[1].update(x=np.array([k * p[0, 0]]), y=np.array([k * p[0, 1]]), z=np.array([p[0, 2]]))
+        self.fig.plotly_restyle({"x": [k * p[:, 0], [k * p[0, 0]]], "y": [k * p[:, 1], [k * p[0, 1]]],
+                                 "z": [p[:, 2], [p[0, 2]]]}, trace_indexes=[0, 1])
         n = int(r.n_links[i])
         # the caption is a separate pane: a changing plotly layout costs a fuller redraw per frame
         self.caption.object = (f"<b>t = {r.t[i]:.0f} s</b> · l = {r.length[i]:.1f} m · n = {n} links · "
@@ -103,7 +117,6 @@ class Beam3D:
         if static:
             self._set_static(r, k)
         self._update_shape(r, i, k)
-        self.pane.param.trigger("object")
 
     def _on_result(self, *_):
         self._redraw(static=True)
@@ -124,5 +137,5 @@ class Beam3D:
 
     def trace_data(self):
         """Boom coordinates currently shown (for tests)."""
-        b = self.figd["data"][0]
-        return np.asarray(b["x"]), np.asarray(b["y"]), np.asarray(b["z"])
+        b = self.fig.data[0]
+        return np.asarray(b.x), np.asarray(b.y), np.asarray(b.z)

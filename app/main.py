@@ -283,7 +283,8 @@ def create_app():
         r = state.result
         if r is not None:
             status.object = (f"<b>{r.scenario.data['name']}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
-                             f"solver {1000 * r.compute_time_s:.0f} ms · update {1000 * state.last_latency_s:.0f} ms")
+                             f"solver {1000 * r.compute_time_s:.0f} ms · server update "
+                             f"<span class='ws-server-ms'>{1000 * state.last_latency_s:.0f}</span> ms")
             player.param.update(end=max(len(r.t) - 1, 1), step=max(1, len(r.t) // 250))
             player.value = state.cursor  # the state puts the cursor at the peak tip deflection
             dl_csv.filename = f"{state.file_stem()}.csv"
@@ -364,7 +365,17 @@ def create_app():
                                                       stylesheets=[CSS], css_classes=["ws-note"]), upload,
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
     traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
-    view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
+    # the WebGL scene can be switched off (software-rendered WebGL costs seconds of browser CPU per
+    # update on machines without a GPU); the Player still drives the time cursor
+    show3d = pn.widgets.Checkbox(label="3D view", value=True, css_classes=["ws-show3d"], margin=(5, 10))
+    placeholder = pn.pane.HTML("<i>3D view off</i>", height=60, margin=(0, 10))
+    view3d = pn.Column(pn.Row(show3d, beam.caption, sizing_mode="stretch_width", margin=0), beam.pane, player,
+                       exaggeration, sizing_mode="stretch_width", margin=0)
+
+    def on_show3d(event):
+        view3d[1] = beam.pane if event.new else placeholder
+
+    show3d.param.watch(on_show3d, "value")
     single = pn.Column(
         pn.Row(progress, sizing_mode="stretch_width"),
         summary,

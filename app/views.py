@@ -103,6 +103,7 @@ class TracePlots:
         state.param.watch(self._on_pins, "pinned")
         state.param.watch(self._on_nonlinear, "nonlinear_result")
         self._gen = None
+        self._fresh = False
         if state.result is not None:
             self._on_result()
 
@@ -110,8 +111,8 @@ class TracePlots:
     def _on_started(self, event):
         gen, scn = event.new
         self._gen = gen
+        self._fresh = True  # the previous run stays drawn until the first window of this one arrives
         with pn.io.unlocked():
-            self.src.data = _empty()
             self.nl_src.data = _empty()
             for r in self.nl_renderers:
                 r.visible = False
@@ -124,7 +125,11 @@ class TracePlots:
         if gen != self._gen:
             return
         with pn.io.unlocked():
-            self.src.stream(_rows(part))
+            if self._fresh:
+                self.src.data = _rows(part)
+                self._fresh = False
+            else:
+                self.src.stream(_rows(part))
 
     def _on_result(self, *_):
         r = self.state.result
@@ -133,7 +138,8 @@ class TracePlots:
         s = r.summary
         with pn.io.unlocked():
             rows = _rows(r)
-            if len(self.src.data["t"]) != len(rows["t"]) or self._gen != self.state.generation:
+            if self._fresh or len(self.src.data["t"]) != len(rows["t"]) or self._gen != self.state.generation:
+                self._fresh = False
                 self.src.data = rows  # restore after a failed run, or the first page
             a = s["allowable_root_moment_Nm"]
             self.allow_src.data = {"t": [float(r.t[0]), float(r.t[-1])], "A": [a, a]}

@@ -180,24 +180,16 @@ class AppPage:
         raise AssertionError("the 3D view did not change")
 
     def plotly_boom(self):
-        """x, y, z of the first trace (the boom) of the Plotly 3D view as held by the browser."""
+        """x, y, z of the boom trace as drawn by plotly.js in the page (the graph div's live data)."""
         return self.page.evaluate(
             """() => {
-                for (const doc of Bokeh.documents) {
-                  for (const m of doc.all_models) {
-                    if (m.constructor.__name__ === 'PlotlyPlot' || (m.type && m.type.endsWith('PlotlyPlot'))) {
-                      const src = m.data_sources[0];
-                      const get = (k) => {
-                        const d = src.data instanceof Map ? src.data.get(k) : src.data[k];
-                        if (d === undefined) return null;
-                        const a = Array.from(d);  // columns hold one array per trace
-                        return a.length && (Array.isArray(a[0]) || ArrayBuffer.isView(a[0])) ? Array.from(a[0]) : a;
-                      };
-                      return {x: get('x'), y: get('y'), z: get('z')};
-                    }
-                  }
-                }
-                return null;
+                const walk = (root) => { for (const e of root.querySelectorAll('*')) {
+                    if (e.classList && e.classList.contains('js-plotly-plot')) return e;
+                    if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r) return r; } } return null; };
+                const gd = walk(document);
+                if (!gd || !gd.data || !gd.data.length) return null;
+                const t = gd.data[0];
+                return {x: Array.from(t.x || []), y: Array.from(t.y || []), z: Array.from(t.z || [])};
             }""")
 
 

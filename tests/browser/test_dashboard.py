@@ -129,9 +129,22 @@ def test_omega1_changes_the_peak_and_latency(app):
         _type_value(app, "omega1_deg_s", value)
     expected = _peak_for(2.6)
     app.wait_peak_is(expected)
-    report = (f"\n[latency] slider/box -> updated summary, end to end in the browser: typed "
-              f"{', '.join(f'{1000 * x:.0f}' for x in latencies)} ms (median {1000 * statistics.median(latencies):.0f} ms); "
-              f"drag release {1000 * drag_latency:.0f} ms")
+    server_ms = float(app.page.locator(".ws-server-ms").first.inner_text())
+    # the same with the WebGL 3D view switched off (software GL is most of the browser's work here)
+    app.page.locator(".ws-show3d input").first.click()
+    app.page.wait_for_timeout(500)
+    no3d, old = [], app.peak_M_text()
+    for value in (1.0, 1.8, 0.9):
+        t0 = time.perf_counter()
+        _type_value(app, "omega1_deg_s", value)
+        old = _wait_peak_change(app, old)
+        no3d.append(time.perf_counter() - t0)
+        assert old == _peak_for(value)
+    ms = lambda xs: ", ".join(f"{1000 * x:.0f}" for x in xs)  # noqa: E731
+    report = (f"\n[latency] value entered -> updated summary, end to end in headless Chromium: with 3D view "
+              f"{ms(latencies)} ms (median {1000 * statistics.median(latencies):.0f} ms), slider drag release "
+              f"{1000 * drag_latency:.0f} ms; 3D view off {ms(no3d)} ms (median {1000 * statistics.median(no3d):.0f} ms); "
+              f"server part of the last run {server_ms:.0f} ms")
     print(report)
     sys.stderr.write(report + "\n")
     assert app.errors() == [], app.errors()
