@@ -1,0 +1,324 @@
+"""The fully nonlinear chain (wispsim.nonlinear, issue 8).
+
+What is checked, and against what:
+- accelerations at random, strongly deflected states against the independent dense minimal-
+  coordinate Lagrangian of tests/truths/exact_chain.py (complex-step spring gradient, dense mass
+  matrix): a different formulation from the link-tension (tridiagonal) one under test;
+- small-deflection limits: joint rotations -> (x_i - 2x_{i+1} + x_{i+2})/L, the Jacobian at the
+  straight chain -> [[0, I], [-M^-1 K, -M^-1 C]], damping -> 2 zeta Omega on every mode;
+- the Jacobi integral T2 - T0 + V (fixed length, constant spin, no damping) from a deflected start;
+- exact state transfer at stage switches; the steady-spin equilibrium;
+- the time integrator against scipy's DOP853;
+- agreement with the linear model with all 2n modes (the project's linear core, Eqs. 18-32), and
+  a difference that shrinks quadratically with the spin rate;
+- Result fields as for the linear model.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import wispsim
+from wispsim.deployment import plan
+from wispsim.nonlinear import Model, Stage, modal_eigensystem, simulate_nonlinear, switch_state
+from wispsim.scenario import Scenario
+
+try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
+    from truths import exact_chain as ec
+except ImportError:  # tests is a package
+    from tests.truths import exact_chain as ec
+
+RHO, EI, EJ = 0.3644, 500.0, 800.0
+
+
+def fixed_scenario(n, L, omega, zeta=0.0, hold=10.0, dt=0.5, EIx=EI, EJy=EJ, initial="rest_undeformed"):
+    """A fixed-length chain with n free particles (d = r + L) under a constant spin."""
+    return Scenario.from_dict({
+        "initial_state": initial,
+        "boom": {"EI_Nm2": EIx, "EJ_Nm2": EJy, "mass_per_length_kg_m": RHO},
+        "chain": {"link_length_m": L, "modes": 2, "damping_ratio": zeta},
+        "spin": {"kind": "constant", "omega_rad_s": list(omega)},
+        "deployment": {"operation": "fixed", "initial_length_m": (n + 1) * L, "hold_s": hold},
+        "output": {"dt_s": dt},
+    })
+
+
+def all_modes(sc: Scenario) -> Scenario:
+    """The same scenario for the linear core with all 2n modes at every stage.
+
+    The validator caps chain.modes (<= 16 and <= 2 n at the shortest stage); the modal tables
+    themselves accept nu up to 2 n_max, leaving zero columns where a stage has fewer modes, which
+    is the linear model with all 2n modes of each stage. Built without the validator on purpose.
+    """
+    d = sc.to_dict()
+    d["chain"]["modes"] = 2 * plan(d["deployment"], d["chain"]["link_length_m"]).n_max
+    return Scenario(d)
+
+
+def peak_rel(a, b):
+    return abs(np.max(np.abs(a)) - np.max(np.abs(b))) / np.max(np.abs(b))
+
+
+def series_rel(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+# ------------------------------------------------------------------------------------ exact EOM
+@pytest.mark.parametrize("n", [1, 2, 3, 8])
+def test_accelerations_match_dense_lagrangian(n):
+    """Tridiagonal link-tension accelerations == dense minimal-coordinate Lagrange equations."""
+    rng = np.random.default_rng(n)
+    L = 1.7
+    st = Stage.build(n, RHO, EI, EJ, L, 0.0)
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ch.omega_ref
+    worst = 0.0
+    for _ in range(5):
+        u = rng.normal(size=2 * n) * 0.12 * L  # link rotations up to ~0.3 rad
+        ud = rng.normal(size=2 * n) * 0.3 * L * Os
+        w = rng.normal(size=3) * Os
+        wd = rng.normal(size=3) * Os**2
+        d, dd, ddd = 0.6, 0.2 * L * Os, -0.3 * L * Os**2
+        inp = ec.Inputs(lambda t: w, lambda t: wd, lambda t: d, lambda t: dd, lambda t: ddd)
+        ref = ec.accelerations(ch, u, ud, 0.0, inp)
+        got = st.rhs(np.concatenate([u, ud]), w, wd, d, dd, ddd, damping=False)[2 * n:]
+        worst = max(worst, np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
+        assert st.potential(u) == pytest.approx(float(ec.potential(ch, u[None])[0]), rel=1e-13)
+    assert worst < 1e-11
+
+
+def test_damping_is_modal_on_every_mode_and_matches_reference():
+    n, L = 6, 1.3
+    zeta = list(np.linspace(0.02, 0.13, 2 * n))  # x1, y1, x2, y2, ...
+    st = Stage.build(n, RHO, EI, EJ, L, zeta)
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    C = ec.damping_matrix(ch, zeta)
+    assert np.allclose(st.Cx, C[:n, :n], rtol=0, atol=1e-12 * np.abs(C).max())
+    assert np.allclose(st.Cy, C[n:, n:], rtol=0, atol=1e-12 * np.abs(C).max())
+    for plane, (Om, Phi, z) in enumerate(st.modes):
+        Cp = st.Cx if plane == 0 else st.Cy
+        assert np.allclose(Phi.T @ Cp @ Phi, np.diag(2 * z * Om), atol=1e-10 * Om.max())
+    assert np.allclose(st.modes[0][2], zeta[0::2]) and np.allclose(st.modes[1][2], zeta[1::2])
+
+
+def test_small_deflection_limits():
+    """Joint rotations -> (x_i - 2x_{i+1} + x_{i+2})/L; Jacobian at rest -> [[0, I], [-M^-1 K, -M^-1 C]]."""
+    n, L = 5, 2.0
+    st = Stage.build(n, RHO, EI, EJ, L, 0.05)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=2 * n) * 1e-5 * L
+    lk, _ = st.links(u[:n], u[n:], np.zeros(n), np.zeros(n))
+    tx, ty = st.joint_rotations(lk)
+    Cop = np.eye(n) - 2 * np.eye(n, k=1) + np.eye(n, k=2)
+    assert np.allclose(tx, Cop @ u[:n] / L, rtol=1e-8, atol=0)
+    assert np.allclose(ty, Cop @ u[n:] / L, rtol=1e-8, atol=0)
+    # Jacobian of the exact right-hand side at the straight chain, no spin, fixed d
+    N = 4 * n
+    J = np.empty((N, N))
+    h = 1e-7 * L
+    args = (np.zeros(3), np.zeros(3), 0.0, 0.0, 0.0)
+    for j in range(N):
+        e = np.zeros(N)
+        e[j] = h
+        J[:, j] = (st.rhs(e, *args) - st.rhs(-e, *args)) / (2 * h)
+    Jl = st.linear_jacobian()
+    assert np.max(np.abs(J - Jl)) < 1e-6 * np.max(np.abs(Jl))
+    lam, V, Vi = modal_eigensystem(st)
+    assert np.max(np.abs(V @ Vi - np.eye(N))) < 1e-12
+    assert np.max(np.abs(Jl @ V - V * lam)) < 1e-12 * np.max(np.abs(Jl))
+
+
+# ------------------------------------------------------------------------------------ invariants
+def _deflected_chain():
+    n, L = 3, 4.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    omega = np.array([0.35, -0.25, 0.3]) * Os
+    T = 2 * math.pi / Os
+    sc = fixed_scenario(n, L, omega, zeta=0.0, hold=2 * T, dt=T / 20)
+    u0 = np.array([0.5, 0.25, 0.08, -0.3, -0.15, -0.05]) * L  # tip link ~0.25 rad
+    ud0 = np.array([0.1, -0.05, 0.02, 0.2, 0.0, -0.03]) * L * Os
+    return n, L, omega, T, sc, np.concatenate([u0, ud0])
+
+
+def _jacobi(m, n, omega, d, Y):
+    st = m.stage(n)
+    H = np.array([st.jacobi_integral(y[:2 * n], y[2 * n:], omega, d) for y in Y])
+    kin = np.array([0.5 * np.sum(np.concatenate([st.m, st.m]) * y[2 * n:] ** 2) for y in Y])
+    return H, kin
+
+
+def test_jacobi_integral_conserved_from_a_large_deflection():
+    """Fixed length, constant (3-component) spin, no damping: the equations of motion conserve
+    T2 - T0 + V (checked with scipy's DOP853 at rtol 1e-10, so that only the model is on trial)."""
+    n, L, omega, T, sc, y0 = _deflected_chain()
+    t = np.linspace(0.0, T, 21)
+    m = Model(sc, method="DOP853", rtol=1e-10)
+    Y = m.propagate(y0, n, t)
+    H, kin = _jacobi(m, n, omega, L, Y)
+    assert np.ptp(kin) > 0.3 * kin.max()  # energy really moves between kinetic and potential
+    assert np.max(np.abs(H - H[0])) < 1e-8 * kin.max()
+    # ... and the state is genuinely nonlinear: the exact linearisation's acceleration differs
+    lin = Model(sc, linearised=True)
+    f_nl, f_lin = m.deriv(0.0, y0, n), lin.deriv(0.0, y0, n)
+    assert np.max(np.abs(f_nl - f_lin)) > 0.01 * np.max(np.abs(f_nl))  # ~3 %
+
+
+def test_jacobi_integral_with_the_production_integrator():
+    """The default exponential integrator keeps the Jacobi integral to its tolerance."""
+    n, L, omega, T, sc, y0 = _deflected_chain()
+    t = np.linspace(0.0, 0.5 * T, 11)
+    m = Model(sc, tol=1e-5, linearisation="fd")
+    Y = m.propagate(y0, n, t)
+    H, kin = _jacobi(m, n, omega, L, Y)
+    assert np.max(np.abs(H - H[0])) < 1e-5 * kin.max()
+
+
+def test_switch_state_is_exact():
+    """Extrusion: every particle keeps its position and velocity, the new one sits on the axis.
+    Retraction: the others keep theirs, P_n's lateral state is dropped."""
+    n, L, r = 4, 1.5, 0.3
+    rng = np.random.default_rng(7)
+    y = np.concatenate([rng.normal(size=2 * n) * 0.1 * L, rng.normal(size=2 * n) * 0.1])
+    w, wd, d_dot = np.array([0.02, 0.01, 0.03]), np.zeros(3), 0.13
+    old, new = Stage.build(n, RHO, EI, EJ, L, 0.0), Stage.build(n + 1, RHO, EI, EJ, L, 0.0)
+    _, RR0, _ = old.core(y, w, wd, r + L, d_dot, 0.0)
+    y1 = switch_state(y, n, n + 1)
+    _, RR1, _ = new.core(y1, w, wd, r, d_dot, 0.0)
+    assert np.allclose(RR1[:, :n], RR0, rtol=0, atol=1e-14)
+    assert np.allclose(RR1[:, n], [0, 0, r + L, 0, 0, d_dot], rtol=0, atol=1e-14)
+    y2 = switch_state(y, n, n - 1)
+    assert y2.size == 4 * (n - 1)
+    assert np.array_equal(y2.reshape(4, n - 1), y.reshape(4, n)[:, :-1])
+
+
+def test_steady_spin_is_the_nonlinear_equilibrium():
+    n, L = 5, 2.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    omega = [0.3 * Os, 0.0, 0.3 * Os]  # a spin component along the beam: centrifugal load across it
+    sc = fixed_scenario(n, L, omega, zeta=0.05, hold=20.0, initial="steady_spin")
+    m = Model(sc)
+    u = m.steady_state(0.0, n)
+    st = m.stage(n)
+    acc = st.rhs(np.concatenate([u, np.zeros(2 * n)]), np.array(omega), np.zeros(3), L, 0.0, 0.0)[2 * n:]
+    assert np.max(np.abs(u)) > 0.05 * L  # a large deflection: the nonlinear equilibrium matters
+    assert np.max(np.abs(acc)) < 1e-9 * Os**2 * L
+    lin = Model(sc, linearised=True).steady_state(0.0, n)
+    assert np.max(np.abs(lin - u)) > 1e-3 * np.max(np.abs(u))  # and it is not the linear one
+    r = simulate_nonlinear(sc)
+    assert np.max(np.abs(r.tip_x - u[0])) < 1e-8 * abs(u[0])  # it stays there
+
+
+# ------------------------------------------------------------------------------------ integrator
+def test_exponential_integrator_matches_dop853_across_a_switch():
+    sc = wispsim.preset("fig1")
+    t = np.arange(0.0, 46.0, 1.0)  # stage n = 3, the switch at 37.6 s, then n = 4
+    ref = Model(sc, method="DOP853", rtol=1e-10)
+    fast = Model(sc, tol=1e-7)
+    r_ref = ref.outputs(*ref.integrate(t))
+    r_fast = fast.outputs(*fast.integrate(t))
+    assert list(r_fast.n_links[[0, -1]]) == [3, 4]
+    assert series_rel(r_fast.tip_y, r_ref.tip_y) < 1e-6
+    assert series_rel(r_fast.root_moment, r_ref.root_moment) < 1e-6
+
+
+def test_fig1_cost_is_bounded():
+    """Fig. 1 (L = 5 m, 27 switches, 1990 s) takes ~14k right-hand-side evaluations (a few seconds);
+    a deterministic count, unlike wall time on a shared machine."""
+    r = simulate_nonlinear(wispsim.preset("fig1"))
+    count = int(r.notes[-1].split("nonlinear chain: ")[1].split()[0])
+    assert count < 20_000
+    assert r.summary["peak_tip_y_m"] == pytest.approx(1.02836, rel=1e-4)
+
+
+# ------------------------------------------------------------------------------------ vs linear model
+@pytest.fixture(scope="module")
+def fig4_l10():
+    return wispsim.preset("fig4").with_overrides({"chain.link_length_m": 10.0})
+
+
+def test_spinup_agrees_with_linear_all_modes(fig4_l10):
+    nl = wispsim.simulate(fig4_l10.with_overrides({"model": "nonlinear"}))
+    lin = wispsim.simulate(all_modes(fig4_l10))
+    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
+        assert peak_rel(a, b) < 1e-4
+        assert series_rel(a, b) < 1e-3
+
+
+def test_linear_difference_shrinks_quadratically_with_spin(fig4_l10):
+    w = fig4_l10.spin["omega_rad_s"][0]
+    diffs = []
+    for s in (4.0, 2.0, 1.0):
+        sc = fig4_l10.with_overrides({"spin.omega_rad_s": [s * w, 0.0, 0.0]})
+        nl = simulate_nonlinear(sc, tol=1e-6)
+        lin = wispsim.simulate(all_modes(sc))
+        diffs.append(series_rel(nl.tip_y, lin.tip_y))
+    ratios = np.array(diffs[:-1]) / np.array(diffs[1:])
+    assert diffs[0] < 1e-2
+    assert np.all((ratios > 3.3) & (ratios < 4.8)), (diffs, ratios)
+
+
+@pytest.mark.parametrize("operation", ["extrude", "retract"])
+def test_short_deployment_agrees_with_linear_all_modes(operation):
+    """Extrusion 15 -> 50 m / retraction 50 -> 15 m at 1 deg/s: six stage switches each way."""
+    base = wispsim.preset("fig1" if operation == "extrude" else "fig2")
+    key = "deployment.final_length_m" if operation == "extrude" else "deployment.initial_length_m"
+    sc = base.with_overrides({key: 50.0, "deployment.hold_s": 100.0})
+    nl = simulate_nonlinear(sc)
+    lin = wispsim.simulate(all_modes(sc))
+    assert len(nl.switch_times) == 6
+    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
+        assert peak_rel(a, b) < 1e-3
+        assert series_rel(a, b) < 1e-2
+
+
+def test_linearised_mode_is_the_linear_model(fig4_l10):
+    """Model(linearised=True) integrates the exact linearisation of the same chain: it reproduces the
+    linear core (all modes, DOP853 reference path) -- so the calibration compares like with like."""
+    sc = fig4_l10.with_overrides({"deployment.hold_s": 300.0})
+    m = Model(sc, linearised=True, tol=1e-7)
+    mine = m.outputs(*m.integrate())
+    ref = wispsim.simulate(all_modes(sc), method="reference")
+    assert series_rel(mine.tip_y, ref.tip_y) < 1e-7
+    assert series_rel(mine.root_moment, ref.root_moment) < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["fig4", "fig1"])
+def test_paper_cases_agree_with_linear_all_modes(name):
+    """The paper's Fig. 4 (n = 29, 58 modes) and Fig. 1 (n = 3..29) against the linear core with all
+    2n modes per stage: peaks within 1e-4 (the nonlinear effect is ~1e-5 here)."""
+    sc = wispsim.preset(name)
+    nl = simulate_nonlinear(sc)
+    lin = wispsim.simulate(all_modes(sc))
+    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
+        assert peak_rel(a, b) < 1e-4
+        assert series_rel(a, b) < 1e-2
+
+
+# ------------------------------------------------------------------------------------ Result
+def test_result_has_the_linear_models_fields():
+    sc = wispsim.preset("fig1").with_overrides({"deployment.final_length_m": 30.0, "deployment.hold_s": 20.0,
+                                                "model": "nonlinear"})
+    r = wispsim.simulate(sc)
+    lin = wispsim.simulate(sc.with_overrides({"model": "linear"}))
+    assert r.model == "nonlinear" and r.method == "nonlinear"
+    T = len(lin.t)
+    assert np.array_equal(r.t, lin.t) and np.array_equal(r.n_links, lin.n_links)
+    assert np.allclose(r.length, lin.length) and np.allclose(r.d, lin.d)
+    assert r.q.shape == (T, 0) and r.qdot.shape == (T, 0)
+    n_max = plan(sc.deployment, sc.chain["link_length_m"]).n_max
+    assert r.x_particles.shape == r.y_particles.shape == (T, n_max)
+    assert np.array_equal(np.isnan(r.y_particles), np.isnan(lin.y_particles[:, :n_max]))
+    assert r.omega.shape == (T, 3) and np.array_equal(r.switch_times, lin.switch_times)
+    assert r.deployment_duration == lin.deployment_duration and r.link_length == lin.link_length
+    assert np.array_equal(r.tip_y, r.y_particles[:, 0])
+    s = r.summary
+    assert s["model"] == "nonlinear" and np.isfinite(s["peak_root_moment_Nm"])
+    shape = r.shape(len(r.t) - 1)
+    link = np.linalg.norm(np.diff(shape, axis=0), axis=1)
+    assert np.allclose(link, r.link_length)
