@@ -34,7 +34,8 @@ pn.extension("plotly", "tabulator", notifications=False)
 
 ASSETS = HERE.parent / "assets"
 CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
-STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static/
+STATIC = "app/static"
+PLAYER_FRAMES = 240  # app/static -> ../assets, served by Panel at /app/static/
 
 PRESET_LABELS = {
     "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
@@ -285,8 +286,13 @@ def create_app():
             status.object = (f"<b>{r.scenario.data['name']}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
                              f"solver {1000 * r.compute_time_s:.0f} ms · server update "
                              f"<span class='ws-server-ms'>{1000 * state.last_latency_s:.0f}</span> ms")
-            player.param.update(end=max(len(r.t) - 1, 1), step=max(1, len(r.t) // 250))
-            player.value = state.cursor  # the state puts the cursor at the peak tip deflection
+            frames["stride"] = max(1.0, (len(r.t) - 1) / (PLAYER_FRAMES - 1))
+            frames["setting"] = True
+            try:  # the state put the cursor at the peak tip deflection
+                player.param.update(end=max(int(round((len(r.t) - 1) / frames["stride"])), 1),
+                                    value=int(round(state.cursor / frames["stride"])))
+            finally:
+                frames["setting"] = False
             dl_csv.filename = f"{state.file_stem()}.csv"
             dl_json.filename = f"{state.file_stem()}.json"
             sync_url()
@@ -303,11 +309,21 @@ def create_app():
                   if in_server else None)
 
     # ---- player / 3D controls -------------------------------------------------------------------
+    # the Player steps through at most PLAYER_FRAMES frames of the run; frame -> output index
     n0 = len(state.result.t) if state.result is not None else 2
-    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0, end=max(n0 - 1, 1), value=0, step=max(1, n0 // 250),
-                               interval=120, loop_policy="loop", show_value=False, sizing_mode="stretch_width",
-                               height=70, scale_buttons=0.8, visible_loop_options=["loop", "once", "reflect"])
-    player.param.watch(lambda e: setattr(state, "cursor", int(e.new)), "value")
+    frames = {"stride": max(1.0, (n0 - 1) / (PLAYER_FRAMES - 1)), "setting": False}
+    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0,
+                               end=max(int(round((n0 - 1) / frames["stride"])), 1),
+                               value=int(round(state.cursor / frames["stride"])), interval=120, loop_policy="loop",
+                               show_loop_controls=False, show_value=False, sizing_mode="stretch_width", height=60,
+                               scale_buttons=0.8)
+
+    def on_player(event):
+        if not frames["setting"] and state.result is not None:
+            state.cursor = min(int(round(event.new * frames["stride"])), len(state.result.t) - 1)
+
+    player.param.watch(on_player, "value")
+
     exaggeration = pn.widgets.FloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
                                           value=state.exaggeration, sizing_mode="stretch_width")
     exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
