@@ -93,7 +93,7 @@ def main(argv=None):
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     timing = (f"Fig. 1 (L = 5 m, n = 3..29, 27 switches, 1990 s simulated) with the nonlinear model: "
               f"{wall:.1f} s wall, {cpu:.1f} s CPU on the machine that generated this table "
-              f"({fig1.notes[-1].split(': ', 1)[1]}).")
+              f"({fig1.solver_stats['rhs_evaluations']} right-hand-side evaluations, {fig1.solver_stats['steps']} steps).")
     print(timing, flush=True)
 
     lines = [START, "", timing, "",

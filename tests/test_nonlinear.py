@@ -230,8 +230,7 @@ def test_fig1_cost_is_bounded():
     """Fig. 1 (L = 5 m, 27 switches, 1990 s) takes ~14k right-hand-side evaluations (a few seconds);
     a deterministic count, unlike wall time on a shared machine."""
     r = simulate_nonlinear(wispsim.preset("fig1"))
-    count = int(r.notes[-1].split("nonlinear chain: ")[1].split()[0])
-    assert count < 20_000
+    assert r.solver_stats["rhs_evaluations"] < 20_000
     assert r.summary["peak_tip_y_m"] == pytest.approx(1.02836, rel=1e-4)
 
 

@@ -68,6 +68,19 @@ accelerations a_k = rddot_k + c_k; M1 = M.b1, M2 = M.b2.
 
 Initial state ``steady_spin``: the nonlinear static equilibrium in B under the spin at t = 0 held
 steady (wdot = d_dot = d_ddot = 0), by Newton's method from the linear solution.
+
+Time integration
+----------------
+Default: an exponential Runge-Kutta method (Hochbruck & Ostermann 2005, stiff order four) for
+y' = J y + N, N = f - J y, J = the stage's linear non-rotating Jacobian [[0, I], [-M^-1 K, -M^-1 C]]
+(eigen-decomposition in closed form, ``modal_eigensystem``), with step control on an embedded
+second-order solution (``tol``) and a continuous extension for the outputs. The stiff chain modes
+(~58 rad/s for L = 5 m) are propagated exactly; steps follow the forcing, the frame terms, the
+nonlinearity and the ringing after each stage switch. scipy's solve_ivp methods are available
+(``method="Radau"``, ``"DOP853"``, ...) but resolve every oscillation (Fig. 1 with Radau at rtol
+1e-8: 907k right-hand-side evaluations, ~840 s; the default: ~14k). ``Model(linearised=True)``
+integrates the exact linearisation of the same chain (the linear theory with all 2n modes) with
+the same integrator, for calibration. See docs/nonlinear.md.
 """
 
 from __future__ import annotations
@@ -470,13 +483,15 @@ class _Exponential:
             self._coef[key] = c
         return c
 
-    def step(self, N, t, eta, h):
-        """One step from modal state eta (complex) at t; N(t, y_real) -> nonlinear part (real)."""
+    def step(self, f, t, eta, h):
+        """One step from modal state eta (complex) at t; f(t, y_real) is the full right-hand side.
+
+        In modal coordinates N = f - J y becomes V^-1 f(V eta) - lam * eta (no product with J)."""
         c = self.coefficients(h)
-        W, U = self.W, self.U
+        W, U, lam = self.W, self.U, self.lam
 
         def nu(tt, e):
-            return (U @ N(tt, W @ e.view(float))).view(complex)
+            return (U @ f(tt, W @ e.view(float))).view(complex) - lam * e
 
         n1 = nu(t, eta)
         e2 = c["eh"] * eta
@@ -723,21 +738,18 @@ class Model:
         return J
 
     def _exponential_segment(self, a, b, n, y, t_out, inner, states):
-        if self.linearisation == "modal":
-            st = self.stage(n)
-            J = st.linear_jacobian()
+        if self.linearisation == "modal":  # J = the stage's linear non-rotating Jacobian, closed-form modes
             ex = self._modal_cache.get(n)
             if ex is None:
-                ex = self._modal_cache[n] = _Exponential(eigensystem=modal_eigensystem(st))
-        else:
-            J = self.jacobian(a, y, n)
-            ex = _Exponential(J)
+                ex = self._modal_cache[n] = _Exponential(eigensystem=modal_eigensystem(self.stage(n)))
+        else:  # "fd": J = finite-difference Jacobian of the exact right-hand side at the segment start
+            ex = _Exponential(self.jacobian(a, y, n))
         if not ex.cond < 1e10:
             raise NonlinearError(f"stage n = {n}: the linearised chain has an ill-conditioned eigenbasis "
                                  f"(cond {ex.cond:.3g}); use method = 'Radau'")
 
-        def N(t, yy):
-            return self.deriv(t, yy, n) - J @ yy
+        def f(t, yy):
+            return self.deriv(t, yy, n)
 
         outs = t_out[inner]
         k = 0  # next output
@@ -749,7 +761,7 @@ class Model:
         while t < b - 1e-12 * max(1.0, abs(b)):
             step = min(h, b - t)
             self.inputs.prefetch((t, t + 0.5 * step, t + step), n)  # the times ex.step evaluates N at
-            new, est, saved = ex.step(N, t, eta, step)
+            new, est, saved = ex.step(f, t, eta, step)
             yy = ex.to_physical(new)
             err = ex.to_physical(est)
             sp = atol[0] + self.tol * np.abs(yy[:N2]).max()
@@ -844,7 +856,7 @@ def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD, h_max
     model = Model(scenario, rtol=rtol, method=method, h_max=h_max, tol=tol)
     result = model.outputs(*model.integrate())
     result.compute_time_s = time.perf_counter() - start
-    how = (f"exponential RK4, tol {tol:g}, {model.n_steps} steps, {model.n_rejected} rejected"
-           if method == "exponential" else f"{method}, rtol {rtol:g}")
-    result.notes.append(f"nonlinear chain: {model.n_rhs} right-hand-side evaluations ({how})")
+    # Solver statistics as an extra attribute (not in Result.notes: notes are shown as flags).
+    result.solver_stats = {"method": method, "rhs_evaluations": model.n_rhs, "steps": model.n_steps,
+                           "rejected_steps": model.n_rejected, "tol": tol if method == "exponential" else rtol}
     return result
