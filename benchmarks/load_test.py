@@ -440,7 +440,7 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
 
 
 def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, update_timeout: float = 60.0,
-        think_s: float = 0.5, check_ms: int = 1000, lifetime_ms: int = 3000, num_threads: int = 4,
+        think_s: float = 0.5, check_ms: int = 1000, lifetime_ms: int = 3000, num_threads: int = 0,
         rounds: int = 1, open_concurrency: int = 2, cleanup_timeout: float = 60.0, app: Path = ROOT / "app",
         log=print) -> dict:
     """Run the load test; returns the report (see ``format_report``). Bounded: every wait has a limit."""
@@ -535,7 +535,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-updates", type=int, default=1000, help="cap on updates per session")
     ap.add_argument("--update-timeout", type=float, default=60.0)
     ap.add_argument("--think", type=float, default=0.5, help="pause between a session's updates (s)")
-    ap.add_argument("--num-threads", type=int, default=4, help="panel serve --num-threads (0: off)")
+    ap.add_argument("--num-threads", type=int, default=0, help="panel serve --num-threads (0: off, the image's default)")
     ap.add_argument("--open-concurrency", type=int, default=2, help="sessions opening at the same time")
     ap.add_argument("--rounds", type=int, default=1, help="open/load/close rounds against the same server")
     ap.add_argument("--check-unused-sessions", type=int, default=1000, help="ms")

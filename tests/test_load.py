@@ -37,7 +37,7 @@ def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
         pytest.skip("app/main.py does not exist yet")
     lt = _load_test_module()
     report = lt.run(sessions=20, duration=15.0, rounds=2, max_updates=200, update_timeout=120.0, think_s=0.5,
-                    check_ms=1000, lifetime_ms=3000, num_threads=4)
+                    check_ms=1000, lifetime_ms=3000, num_threads=0)  # the image's default
     text = lt.format_report(report)
     print("\n" + text)
     (tmp_path / "load-report.json").write_text(json.dumps(report, indent=2))
