@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -22,8 +23,12 @@ import wispsim
 pytestmark = pytest.mark.browser
 
 BIN = __import__("pathlib").Path(sys.executable).parent
-FIG1_PEAK_M = f"{wispsim.simulate(wispsim.preset('fig1')).summary['peak_root_moment_Nm']:.4g}"
 UPDATE_TIMEOUT_MS = 30_000
+
+
+@functools.lru_cache(maxsize=None)
+def _fig1_peak() -> str:
+    return f"{wispsim.simulate(wispsim.preset('fig1')).summary['peak_root_moment_Nm']:.4g}"
 
 
 def _peak_for(omega1_deg_s: float, preset: str = "fig1") -> str:
@@ -73,7 +78,7 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
     app.open()
     assert app.errors() == [], app.errors()
     # Fig. 1 already computed: the summary and the plots' data
-    assert app.peak_M_text() == FIG1_PEAK_M
+    assert app.peak_M_text() == _fig1_peak()
     live, n = _sources_summary(app)
     ref = wispsim.simulate(wispsim.preset("fig1"))
     assert n == len(ref.t)
@@ -101,10 +106,10 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
 
 def test_omega1_changes_the_peak_and_latency(app):
     app.open()
-    assert app.peak_M_text() == FIG1_PEAK_M
+    assert app.peak_M_text() == _fig1_peak()
     latencies = []
     # typed values (exact), each waited for
-    old = FIG1_PEAK_M
+    old = _fig1_peak()
     for value in (2.0, 1.5, 0.5):
         t0 = time.perf_counter()
         _type_value(app, "omega1_deg_s", value)
@@ -208,10 +213,10 @@ def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
     bad.write_text('{"deployment": {"v_max_m_s": "fast"}, "spin": {"omega_rad_s": [1, 2]}')
     app.page.locator(".ws-upload input[type=file]").first.set_input_files(str(bad))
     app.page.get_by_text("bad.json was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
-    assert app.peak_M_text() == FIG1_PEAK_M  # previous result kept
+    assert app.peak_M_text() == _fig1_peak()  # previous result kept
     # still works: a later valid change updates the summary
     _type_value(app, "omega1_deg_s", 2.0)
-    assert _wait_peak_change(app, FIG1_PEAK_M) == _peak_for(2.0)
+    assert _wait_peak_change(app, _fig1_peak()) == _peak_for(2.0)
     # a valid upload loads (Fig. 2 from a file)
     good = tmp_path / "mine.json"
     good.write_text(wispsim.preset("fig2").with_overrides({"name": "mine"}).to_json())
@@ -230,14 +235,14 @@ def test_url_scenario_round_trip_and_bad_link(app, server):
     app.wait_peak_is(want)
     app.open("?preset=fig1&s=" + urllib.parse.quote('{"spin": {"omega_rad_s": [9, 0, 0]}}'))
     app.page.get_by_text("The scenario in the link was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
-    app.wait_peak_is(FIG1_PEAK_M)
+    app.wait_peak_is(_fig1_peak())
     assert app.errors() == []
 
 
 def test_library_save_and_load(app):
     app.open()
     _type_value(app, "omega1_deg_s", 2.0)
-    peak2 = _wait_peak_change(app, FIG1_PEAK_M)
+    peak2 = _wait_peak_change(app, _fig1_peak())
     app.page.get_by_text("Library", exact=True).first.click()
     name = f"browser-test-{time.time():.0f}"
     app.page.locator(".ws-lib-name input").first.fill(name)
