@@ -7,6 +7,7 @@ list refreshes after a save and every few seconds when another session has saved
 from __future__ import annotations
 
 import asyncio
+import html
 
 import pandas as pd
 import panel as pn
@@ -49,7 +50,8 @@ class LibraryView:
         self.table = pn.widgets.Tabulator(
             _frame([]), show_index=False, selectable=1, disabled=True, height=330, sizing_mode="stretch_width",
             layout="fit_data_stretch", pagination=None, hidden_columns=["id"], css_classes=["ws-lib-table"],
-            formatters={"peak M (N·m)": {"type": "money", "precision": 3, "symbol": ""},
+            formatters={"name": {"type": "plaintext"}, "note": {"type": "plaintext"},  # escapes user text
+                        "peak M (N·m)": {"type": "money", "precision": 3, "symbol": ""},
                         "% allowable": {"type": "money", "precision": 1, "symbol": ""},
                         "peak tip (m)": {"type": "money", "precision": 4, "symbol": ""}},
         )
@@ -80,7 +82,7 @@ class LibraryView:
             pass
 
     def _say(self, text, kind="success"):
-        self.status.object, self.status.alert_type, self.status.visible = text, kind, bool(text)
+        self.status.object, self.status.alert_type, self.status.visible = html.escape(text), kind, bool(text)
 
     def refresh(self):
         try:

@@ -8,6 +8,7 @@ plots, 3D view, files, URL and library around it.
 
 from __future__ import annotations
 
+import html
 import io
 import logging
 import pathlib
@@ -172,7 +173,7 @@ class Controls:
         errs = self.state.errors
         for pname, pane in self.errors.items():
             msg = errs.get(pname, "")
-            pane.object = f"⚠ {msg}" if msg else ""
+            pane.object = f"⚠ {html.escape(msg)}" if msg else ""
             pane.visible = bool(msg)
 
     def _on_visibility(self, *_):
@@ -198,10 +199,10 @@ class Controls:
     def _on_description(self, *_):
         scn = self.state.scenario
         text = scn.data.get("description", "") if scn is not None else ""
-        self.description.object = text
+        self.description.object = html.escape(text)
 
     def _on_damping_note(self, *_):
-        self.damping_note.object = self.state.damping_note
+        self.damping_note.object = html.escape(self.state.damping_note)
         self.damping_note.visible = bool(self.state.damping_note)
 
     def sidebar(self):
@@ -269,7 +270,7 @@ def create_app():
                            name="summary")
 
     def on_message(*_):
-        banner.object = state.message
+        banner.object = html.escape(state.message)
         banner.alert_type = state.message_kind
         banner.visible = bool(state.message)
 
@@ -283,7 +284,7 @@ def create_app():
         summary.object = summary_html(state.result)
         r = state.result
         if r is not None:
-            status.object = (f"<b>{r.scenario.data['name']}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
+            status.object = (f"<b>{html.escape(r.scenario.data['name'])}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
                              f"solver {1000 * r.compute_time_s:.0f} ms · server update "
                              f"<span class='ws-server-ms'>{1000 * state.last_latency_s:.0f}</span> ms")
             frames["stride"] = max(1.0, (len(r.t) - 1) / (PLAYER_FRAMES - 1))
@@ -342,7 +343,7 @@ def create_app():
         await state.check_nonlinear()
 
     nl_btn.on_click(run_nonlinear)
-    state.param.watch(lambda e: setattr(nl_msg, "object", e.new), "nonlinear_message")
+    state.param.watch(lambda e: setattr(nl_msg, "object", html.escape(e.new or "")), "nonlinear_message")
     state.param.watch(lambda e: setattr(nl_btn, "loading", e.new), "nonlinear_running")
 
     # ---- files ----------------------------------------------------------------------------------

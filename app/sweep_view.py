@@ -17,6 +17,7 @@ the one validator.
 from __future__ import annotations
 
 import asyncio
+import html
 import importlib
 import math
 import threading
@@ -309,7 +310,7 @@ class SweepView(pn.viewable.Viewer):
         try:
             scenario = self.spec.scenario(row)
         except ScenarioError as exc:
-            self.status.object = f"Cell {row} is not a valid scenario: {exc}"
+            self.status.object = html.escape(f"Cell {row} is not a valid scenario: {exc}")
             return
         self.on_select(scenario.with_overrides({"name": cell_name(self.spec, row, scenario)}))
 
@@ -325,7 +326,7 @@ class SweepView(pn.viewable.Viewer):
         try:
             spec = self.start()
         except ScenarioError as exc:
-            self.status.object = "Cannot run: " + "; ".join(f"`{f}`: {m}" for f, m in exc.errors)
+            self.status.object = html.escape("Cannot run: " + "; ".join(f"{f}: {m}" for f, m in exc.errors))
             return
         self.run_button.disabled, self.stop_button.disabled = True, False
         self._push()
