@@ -80,3 +80,13 @@ def test_non_finite_state_stops_with_time_and_stage():
     prep.inputs = poisoned
     with pytest.raises(DivergenceError, match=r"t = 50\d(\.\d+)? s \(stage n = \d+\)"):
         list(_fast_windows(prep, None))
+
+
+def test_fast_path_with_many_modes_matches_reference():
+    """12 modes on a 15 m boom (fastest mode 465 rad/s): the step follows the fastest kept mode."""
+    sc = wispsim.Scenario.from_dict({
+        "chain": {"link_length_m": 2.5, "modes": 12},
+        "deployment": {"operation": "extrude", "initial_length_m": 15, "final_length_m": 20, "profile": "smooth",
+                       "duration_s": 100, "hold_s": 10}})
+    for signal, (peak_error, max_error, peak) in deviations(sc).items():
+        assert max_error <= 1e-4 * peak + 1e-15, (signal, max_error, peak)

@@ -26,6 +26,11 @@ def output_times(total: float, dt: float) -> np.ndarray:
 # for a 74 s spin-up (tests/test_accuracy.py); with the paper's 300 s spin-up or 1500 s T_max the
 # 1 s cap governs.
 STEPS_PER_TIMESCALE = 150.0
+# Largest phase of the fastest kept mode per step. Magnus-4 is exact for frozen coefficients, but
+# its error from the coefficients' drift grows with the modal frequency: with 12 modes on a 15 m
+# boom (465 rad/s) a 0.67 s step was 5e-4 off the reference in M, 0.1 s 1.6e-5. 40 rad keeps the
+# paper's nu = 4 cases at 1 s steps (34 rad/s at 15 m).
+MAX_PHASE_PER_STEP_RAD = 40.0
 
 
 class Prepared:
@@ -44,7 +49,9 @@ class Prepared:
         self.total = self.plan.t_end + scenario.deployment["hold_s"]
         self.t_out = output_times(self.total, scenario.data["output"]["dt_s"])
         self.breaks = np.concatenate([self.plan.switch_times, [self.plan.t_end], self.spin.breakpoints])
-        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
+        omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
+        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
+                            MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
 
     def input_timescale(self) -> float:
         """Shortest time over which omega(t) or d(t) change shape: Magnus-4 errors scale as (h/that)^4."""
