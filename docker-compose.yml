@@ -8,6 +8,7 @@ x-image: &image
   image: wispsim:latest
   build: .              # every service names the same build, so whichever starts first builds it
   init: true            # tini as PID 1: forwards SIGTERM, reaps children
+  stop_grace_period: 30s  # a server that has held many sessions can take more than 10 s to exit
   restart: unless-stopped
 
 services:

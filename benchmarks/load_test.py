@@ -22,7 +22,7 @@ What it does, all on the loopback interface and bounded in count and time:
    children): idle, with the sessions open, at the end of the load, peak, and after the sessions
    were closed and the server had discarded them (it logs its session count once a second);
    with --rounds R, steps 2-5 run R times against the same server (memory must level off);
-6. stops the server (SIGTERM to its group, SIGKILL after 10 s).
+6. stops the server (SIGTERM to its group, SIGKILL after 30 s) and reports how long that took.
 
 Exit code 0 when there were no errors. `tests/test_load.py` (marked slow) runs 2 rounds of
 20 sessions × 15 s.
@@ -144,11 +144,13 @@ class Server:
         return [ln for ln in self.log_text().splitlines()
                 if re.search(r"\bERROR\b|Traceback|Exception in callback|Task exception", ln)]
 
-    def stop(self) -> int | None:
+    def stop(self, grace_s: float = 30.0) -> int | None:
+        """SIGTERM to the group, SIGKILL after ``grace_s``; ``self.shutdown_s`` is how long it took."""
+        t0 = time.monotonic()
         if self.proc.poll() is None:
             try:
                 os.killpg(self.proc.pid, signal.SIGTERM)
-                self.proc.wait(10)
+                self.proc.wait(grace_s)
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(10)
@@ -159,6 +161,7 @@ class Server:
         except (ProcessLookupError, PermissionError):
             pass
         self._log.close()
+        self.shutdown_s = time.monotonic() - t0
         return self.proc.returncode
 
 
@@ -477,6 +480,7 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
         sampling.set()
         errors += [f"server log: {ln}" for ln in server.error_lines()]
         report["server_exit_code"] = server.stop()
+        report["server_shutdown_s"] = server.shutdown_s
         report["server_log"] = str(server.log_path)
     lat = [x for r in per_round for x in r.pop("latencies")]
     last = per_round[-1] if per_round else {}
@@ -522,7 +526,8 @@ def format_report(r: dict) -> str:
         f"end of load {r.get('rss_end_of_load_mib', 0):.0f}, peak {r.get('rss_peak_mib', 0):.0f}, "
         "after close + cleanup " + ", ".join(f"{x:.0f}" for x in r.get("rss_after_cleanup_by_round_mib", []))
         + f" (by round; sessions left: {r.get('sessions_left_after_cleanup')})",
-        f"server exit code {r.get('server_exit_code')}",
+        f"server exit code {r.get('server_exit_code')} after SIGTERM, {r.get('server_shutdown_s', nan):.1f} s "
+        "(SIGKILL after 30 s)",
     ]
     lines += [f"  ! {e}" for e in r.get("error_messages", [])[:20]]
     return "\n".join(lines)
