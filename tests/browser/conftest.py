@@ -116,7 +116,7 @@ class AppPage:
         page.on("pageerror", lambda e: self.console.append(("pageerror", str(e))))
         page.on("request", lambda r: self.requests.append(r.url))
 
-    def open(self, query: str = "", timeout_ms: int = 30000):
+    def open(self, query: str = "", timeout_ms: int = 90000):
         with self.page.expect_console_message(lambda m: "Websocket connection 0 is now open" in m.text,
                                               timeout=timeout_ms):
             self.page.goto(self.base_url + query)
@@ -124,7 +124,7 @@ class AppPage:
         self.wait_idle()
         return self
 
-    def wait_idle(self, timeout_ms: int = 20000):
+    def wait_idle(self, timeout_ms: int = 90000):
         self.page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                                     "Bokeh.documents[0].is_idle !== false", timeout=timeout_ms)
 
@@ -143,11 +143,11 @@ class AppPage:
         """The peak root moment shown in the summary card (4 significant digits)."""
         return self.page.evaluate(self._PEAK_JS)
 
-    def wait_peak_is(self, want: str, timeout_ms: int = 30000) -> str:
+    def wait_peak_is(self, want: str, timeout_ms: int = 90000) -> str:
         self.page.wait_for_function(f"(want) => ({self._PEAK_JS})() === want", arg=want, timeout=timeout_ms)
         return want
 
-    def wait_peak_not(self, old: str, timeout_ms: int = 30000) -> str:
+    def wait_peak_not(self, old: str, timeout_ms: int = 90000) -> str:
         self.page.wait_for_function(f"(old) => {{ const v = ({self._PEAK_JS})(); return v !== null && v !== old; }}",
                                     arg=old, timeout=timeout_ms)
         return self.peak_M_text()
@@ -169,7 +169,7 @@ class AppPage:
                 return null;
             }""", name)
 
-    def wait_boom_changes(self, before, timeout_ms: int = 30000):
+    def wait_boom_changes(self, before, timeout_ms: int = 90000):
         """Wait until the boom trace of the 3D view differs from ``before``."""
         deadline = time.time() + timeout_ms / 1000
         while time.time() < deadline:

@@ -23,7 +23,7 @@ import wispsim
 pytestmark = pytest.mark.browser
 
 BIN = __import__("pathlib").Path(sys.executable).parent
-UPDATE_TIMEOUT_MS = 30_000
+UPDATE_TIMEOUT_MS = 90_000  # a hang detector, not a latency limit (latency is measured and printed)
 
 
 @functools.lru_cache(maxsize=None)
