@@ -54,8 +54,8 @@ def run_pair(sc):
 
 
 def families(quick: bool):
-    durations = [1387.0, 600.0, 300.0, 150.0, 80.0, 50.0, 35.0, 25.0] if not quick else [1387.0, 600.0, 150.0, 50.0, 30.0]
-    scales = [1.0, 8.0, 16.0, 32.0, 64.0, 128.0] if not quick else [1.0, 16.0, 64.0, 128.0]
+    durations = [1387.0, 600.0, 300.0, 120.0, 60.0, 40.0, 28.0] if not quick else [1387.0, 600.0, 120.0, 40.0, 28.0]
+    scales = [1.0, 16.0, 48.0, 96.0, 160.0] if not quick else [1.0, 48.0, 160.0]
     fam = []
     for name, label in (("fig1", "extrusion 15->150 m, 1 deg/s"), ("fig2", "retraction 150->15 m, 1 deg/s")):
         pts = []
@@ -107,7 +107,12 @@ def main(argv=None):
                   "| parameter | peak tip LIN (m) | tip diff | peak M LIN (N m) | M diff | rotation LIN (rad) |",
                   "|---|---|---|---|---|---|"]
         for value, sc in pts:
-            row = run_pair(sc)
+            try:
+                row = run_pair(sc)
+            except Exception as exc:  # e.g. the chain folds: record it and stop this family
+                lines.append(f"| {value:.4g} | {type(exc).__name__}: {exc} | | | | |")
+                print(label, value, "failed:", exc, flush=True)
+                break
             row["param"] = value
             rows.append(row)
             lines.append(f"| {value:.4g} | {row['tip_lin']:.4g} | {100 * row['d_tip']:+.3f} % | {row['m_lin']:.4g} | "

@@ -761,7 +761,14 @@ class Model:
         while t < b - 1e-12 * max(1.0, abs(b)):
             step = min(h, b - t)
             self.inputs.prefetch((t, t + 0.5 * step, t + step), n)  # the times ex.step evaluates N at
-            new, est, saved = ex.step(f, t, eta, step)
+            try:
+                new, est, saved = ex.step(f, t, eta, step)
+            except NonlinearError:  # a trial stage left the chain's range: retry with a smaller step
+                if step < 1e-9 * max(1.0, b - a):
+                    raise
+                self.n_rejected += 1
+                h = step * 0.25
+                continue
             yy = ex.to_physical(new)
             err = ex.to_physical(est)
             sp = atol[0] + self.tol * np.abs(yy[:N2]).max()
