@@ -13,9 +13,10 @@ from .scenario import Scenario
 
 CSV_COLUMNS = ("t_s", "length_m", "n_links", "tip_x_m", "tip_y_m", "root_moment_Nm")
 
-# Largest link rotation (rad) up to which linear results are trusted without a flag. Calibrated
-# against the nonlinear chain in docs/nonlinear.md (5 % peak difference); see wispsim.nonlinear.
-LINEAR_VALIDITY_ROTATION_RAD = 0.05
+# Largest link rotation (rad) up to which linear results are trusted without a flag: the smallest
+# rotation at which linear and nonlinear peaks were seen to differ by 5 % (0.365 rad, retraction;
+# 1 % from 0.19 rad), generated table in docs/nonlinear.md by benchmarks/nonlinear_calibration.py.
+LINEAR_VALIDITY_ROTATION_RAD = 0.36
 
 
 @dataclass
