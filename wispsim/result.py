@@ -88,7 +88,7 @@ class Result:
         flags = []
         if pm > allowable:
             flags.append(f"peak root moment {pm:.4g} N m exceeds the allowable {allowable:g} N m at t = {tm:.1f} s")
-        if pr > LINEAR_VALIDITY_ROTATION_RAD:
+        if pr > LINEAR_VALIDITY_ROTATION_RAD and self.model == "linear":
             flags.append(f"largest link rotation {pr:.3g} rad at t = {trot:.1f} s is beyond the linear model's "
                          f"validity ({LINEAR_VALIDITY_ROTATION_RAD} rad): check with model = nonlinear")
         if len(self.switch_times) and self.model == "linear" and self.method in ("fast", "reference"):
@@ -105,7 +105,7 @@ class Result:
             "root_moment_ratio": pm / allowable,
             "peak_link_rotation_rad": pr, "peak_link_rotation_time_s": trot,
             "linear_validity_limit_rad": LINEAR_VALIDITY_ROTATION_RAD,
-            "linear_valid": bool(pr <= LINEAR_VALIDITY_ROTATION_RAD),
+            "linear_valid": bool(pr <= LINEAR_VALIDITY_ROTATION_RAD or self.model != "linear"),
             "deployment_duration_s": self.deployment_duration,
             "simulated_time_s": float(self.t[-1]),
             "final_length_m": float(self.length[-1]),
