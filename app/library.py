@@ -11,6 +11,7 @@ import html
 
 import pandas as pd
 import panel as pn
+from panel.io.state import set_curdoc
 
 try:
     from .library_store import LibraryError, LibraryStore
@@ -71,15 +72,29 @@ class LibraryView:
         )
 
     def start_polling(self):
-        """Refresh when another session saved (cheap revision check); call inside a server session."""
-        pn.state.add_periodic_callback(self._poll, period=REFRESH_MS)
+        """Refresh when another session or server saved (cheap revision check every few seconds).
 
-    def _poll(self):
-        try:
-            if self.store.revision() != self._revision:
+        An asyncio task, not a periodic callback: Panel marks the session busy for every periodic
+        callback, which flashed the busy indicator in every open page every few seconds.
+        """
+        doc = pn.state.curdoc
+
+        def refresh_in_session():
+            with set_curdoc(doc):
                 self.refresh()
-        except LibraryError:
-            pass
+
+        async def poll():
+            while True:
+                await asyncio.sleep(REFRESH_MS / 1000)
+                try:
+                    revision = await asyncio.to_thread(self.store.revision)
+                except LibraryError:
+                    continue
+                if revision != self._revision:
+                    doc.add_next_tick_callback(refresh_in_session)
+
+        task = asyncio.ensure_future(poll())
+        doc.on_session_destroyed(lambda _ctx: task.cancel())
 
     def _say(self, text, kind="success"):
         self.status.object, self.status.alert_type, self.status.visible = html.escape(text), kind, bool(text)

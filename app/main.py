@@ -31,12 +31,15 @@ from views import TracePlots, summary_html  # noqa: E402
 
 log = logging.getLogger("wispsim.app")
 
-pn.extension("plotly", "tabulator", notifications=False)
+# the template's design set globally too: otherwise Panel 1.9.4 renders components without the
+# design's base stylesheet and attaches it on each one's first update, a page-wide style
+# recalculation that made the first slider move after opening the page ~1 s slower
+pn.extension("tabulator", notifications=False, design="native")
 
 ASSETS = HERE.parent / "assets"
 CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
-STATIC = "app/static"
-PLAYER_FRAMES = 240  # app/static -> ../assets, served by Panel at /app/static/
+STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static/
+PLAYER_FRAMES = 240
 
 PRESET_LABELS = {
     "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
@@ -64,6 +67,17 @@ CHOICES = {
     "profile": {"paper (Eqs. 34/35)": "paper", "smooth": "smooth"},
     "initial_state": {"at rest, undeformed": "rest_undeformed", "steady-spin equilibrium": "steady_spin"},
 }
+
+
+class OfflineTemplate(pn.template.VanillaTemplate):
+    """The vanilla template without its one internet resource (the Lato web font from Google):
+    engineers run this on closed networks, and system fonts are set in assets/wispsim.css.
+
+    Vanilla rather than Bootstrap: Bootstrap's design attaches bootstrap.min.css to every
+    component's shadow root, which made each browser style recalculation, and so every update,
+    several times slower (benchmarks/bench_dashboard.py)."""
+
+    _resources = {"css": {}}
 
 
 def _set_widget_value(widget, v):
@@ -303,11 +317,7 @@ def create_app():
     state.param.watch(on_result, "result")  # first: the numbers reach the browser before the plots
 
     plots = TracePlots(state)
-    # the 3D scene is the costliest thing to redraw in the browser (WebGL): after a new result it is
-    # sent a moment after the summary and traces; Player steps redraw it at once
-    in_server = pn.state.curdoc is not None and pn.state.curdoc.session_context is not None
-    beam = Beam3D(state, height=430, defer=(lambda fn: pn.state.add_periodic_callback(fn, period=150, count=1))
-                  if in_server else None)
+    beam = Beam3D(state, height=430)
 
     # ---- player / 3D controls -------------------------------------------------------------------
     # the Player steps through at most PLAYER_FRAMES frames of the run; frame -> output index
@@ -382,17 +392,7 @@ def create_app():
                                                       stylesheets=[CSS], css_classes=["ws-note"]), upload,
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
     traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
-    # the WebGL scene can be switched off (software-rendered WebGL costs seconds of browser CPU per
-    # update on machines without a GPU); the Player still drives the time cursor
-    show3d = pn.widgets.Checkbox(label="3D view", value=True, css_classes=["ws-show3d"], margin=(5, 10))
-    placeholder = pn.pane.HTML("<i>3D view off</i>", height=60, margin=(0, 10))
-    view3d = pn.Column(pn.Row(show3d, beam.caption, sizing_mode="stretch_width", margin=0), beam.pane, player,
-                       exaggeration, sizing_mode="stretch_width", margin=0)
-
-    def on_show3d(event):
-        view3d[1] = beam.pane if event.new else placeholder
-
-    show3d.param.watch(on_show3d, "value")
+    view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
     single = pn.Column(
         pn.Row(progress, sizing_mode="stretch_width"),
         summary,
@@ -411,7 +411,7 @@ def create_app():
 
     tabs.append(("Sweep", _sweep_tab(state, select_single_run)))
 
-    template = pn.template.BootstrapTemplate(
+    template = OfflineTemplate(
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",
         logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
         sidebar_width=360, raw_css=[CSS],
@@ -423,7 +423,7 @@ def create_app():
     on_result()
     if not pristine:
         pn.state.onload(state.run)  # a linked scenario may be long: stream it after the page is up
-    if in_server:
+    if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
         library.start_polling()
     template.wispsim_state = state  # for tests / debugging
     return template

@@ -8,19 +8,16 @@ skipped with the reason, unless WISPSIM_REQUIRE_BROWSER=1, in which case they fa
 from __future__ import annotations
 
 import os
-import pathlib
-import shutil
-import signal
 import socket
-import subprocess
 import sys
 import time
-import urllib.request
+from pathlib import Path
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-CHROMIUM = "/usr/bin/chromium"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from harness import CHROMIUM, CHROMIUM_ARGS, ROOT, start_server, stop_server, wait_live  # noqa: E402
+
 ARTIFACTS = ROOT / "test-artifacts"
 SERVER_START_TIMEOUT_S = 90
 
@@ -40,9 +37,7 @@ def browser_type_launch_args(browser_type_launch_args):
     return {
         **browser_type_launch_args,
         "executable_path": CHROMIUM,
-        "args": ["--no-sandbox", "--disable-dev-shm-usage", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--use-angle=swiftshader",
-                 "--enable-unsafe-swiftshader"],
+        "args": CHROMIUM_ARGS,
     }
 
 
@@ -62,40 +57,14 @@ def server(tmp_path_factory):
     """`panel serve app` on a free port, in its own process group; the group is killed at the end."""
     _require_chromium()
     port = _free_port()
-    panel = pathlib.Path(sys.executable).parent / "panel"
-    panel_cmd = [str(panel)] if panel.exists() else [shutil.which("panel") or "panel"]
     log_path = tmp_path_factory.mktemp("server") / "panel.log"
-    env = {**os.environ, "WISPSIM_LIBRARY": str(log_path.parent / "library.sqlite3"), "BOKEH_RESOURCES": "server"}
-    log = open(log_path, "w")
-    proc = subprocess.Popen(
-        panel_cmd + ["serve", "app", "--address", "127.0.0.1", "--port", str(port),
-                     "--allow-websocket-origin", f"127.0.0.1:{port}", "--liveness"],
-        cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    url = f"http://127.0.0.1:{port}/app"
-    deadline = time.time() + SERVER_START_TIMEOUT_S
-    while True:
-        if proc.poll() is not None:
-            log.close()
-            pytest.fail(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
-        try:
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=2):
-                break
-        except OSError:
-            if time.time() > deadline:
-                os.killpg(proc.pid, signal.SIGKILL)
-                pytest.fail(f"panel serve did not start in {SERVER_START_TIMEOUT_S} s:\n{log_path.read_text()}")
-            time.sleep(0.3)
-    yield {"url": url, "port": port, "log": log_path, "proc": proc}
+    proc = start_server(port, log_path, {"WISPSIM_LIBRARY": str(log_path.parent / "library.sqlite3")})
     try:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(timeout=10)
-    except (ProcessLookupError, subprocess.TimeoutExpired):
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait(timeout=10)
-    log.close()
+        wait_live(proc, port, log_path, SERVER_START_TIMEOUT_S)
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+    yield {"url": f"http://127.0.0.1:{port}/app", "port": port, "log": log_path, "proc": proc}
+    stop_server(proc)
 
 
 @pytest.fixture(scope="session")
@@ -173,23 +142,21 @@ class AppPage:
         """Wait until the boom trace of the 3D view differs from ``before``."""
         deadline = time.time() + timeout_ms / 1000
         while time.time() < deadline:
-            now = self.plotly_boom()
+            now = self.drawn_boom()
             if now != before:
                 return now
             self.page.wait_for_timeout(100)
         raise AssertionError("the 3D view did not change")
 
-    def plotly_boom(self):
-        """x, y, z of the boom trace as drawn by plotly.js in the page (the graph div's live data)."""
+    def drawn_boom(self):
+        """x, y, z of the boom as last drawn on the 3D view's canvas in the page (beam3d.js)."""
         return self.page.evaluate(
             """() => {
                 const walk = (root) => { for (const e of root.querySelectorAll('*')) {
-                    if (e.classList && e.classList.contains('js-plotly-plot')) return e;
+                    if (e.classList && e.classList.contains('ws-beam3d-canvas')) return e;
                     if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r) return r; } } return null; };
-                const gd = walk(document);
-                if (!gd || !gd.data || !gd.data.length) return null;
-                const t = gd.data[0];
-                return {x: Array.from(t.x || []), y: Array.from(t.y || []), z: Array.from(t.z || [])};
+                const canvas = walk(document);
+                return canvas && canvas.__boom ? canvas.__boom : null;
             }""")
 
 

@@ -17,6 +17,7 @@ import urllib.request
 import zlib
 
 import pytest
+from harness import install_probe, probe_result, reset_probe, watch_summary
 
 import wispsim
 
@@ -34,10 +35,6 @@ def _fig1_peak() -> str:
 def _peak_for(omega1_deg_s: float, preset: str = "fig1") -> str:
     scn = wispsim.preset(preset).with_overrides({"spin.omega_rad_s": [omega1_deg_s * math.pi / 180, 0.0, 0.0]})
     return f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
-
-
-def _wait_peak_change(app, old: str, timeout_ms=UPDATE_TIMEOUT_MS) -> str:
-    return app.wait_peak_not(old, timeout_ms)
 
 
 def _type_value(app, pname: str, value):
@@ -84,7 +81,7 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
     assert n == len(ref.t)
     assert max(live["M"]) == pytest.approx(ref.summary["peak_root_moment_Nm"], rel=1e-12)
     assert live["length"][0] == pytest.approx(15.0) and live["length"][-1] == pytest.approx(150.0)
-    boom = app.plotly_boom()
+    boom = app.drawn_boom()
     assert boom and len(boom["z"]) >= 3  # all particles of the 3D view
     # offline: every request went to this server; the served HTML links no other host
     hosts = {urllib.parse.urlparse(u).hostname for u in app.requests if u.startswith("http")}
@@ -105,17 +102,17 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
 
 
 def test_omega1_changes_the_peak_and_latency(app):
+    """Typed values and a real slider drag each change the peak to the core's value for that ω₁;
+    rapid moves coalesce. Latency is measured on the page's clock (harness.py) and printed."""
+    install_probe(app.page)
     app.open()
     assert app.peak_M_text() == _fig1_peak()
-    latencies = []
-    # typed values (exact), each waited for
-    old = _fig1_peak()
-    for value in (2.0, 1.5, 0.5):
-        t0 = time.perf_counter()
+    watch_summary(app.page)
+    typed = []
+    for value in (2.0, 1.5, 0.5, 1.2, 0.8):
+        reset_probe(app.page)
         _type_value(app, "omega1_deg_s", value)
-        old = _wait_peak_change(app, old)
-        latencies.append(time.perf_counter() - t0)
-        assert old == _peak_for(value)
+        typed.append(probe_result(app.page, _peak_for(value)))
     # a real drag of the slider handle: release -> updated summary
     handle = app.page.locator(".ws-w-omega1_deg_s .noUi-handle").first
     box = handle.bounding_box()
@@ -123,33 +120,23 @@ def test_omega1_changes_the_peak_and_latency(app):
     app.page.mouse.move(box["x"] + box["width"] / 2, y)
     app.page.mouse.down()
     app.page.mouse.move(box["x"] + 60, y, steps=8)
-    t0 = time.perf_counter()
+    reset_probe(app.page)
     app.page.mouse.up()
-    dragged = _wait_peak_change(app, old)
-    drag_latency = time.perf_counter() - t0
+    app.page.wait_for_function("() => window.__wsProbe.some(e => e[1] === 'summary')", timeout=UPDATE_TIMEOUT_MS)
     shown = float(app.page.locator(".ws-w-omega1_deg_s input").first.input_value())
-    assert dragged == _peak_for(shown) and shown > 0.5
+    assert shown > 0.8
+    dragged = probe_result(app.page, _peak_for(shown))
     # rapid moves coalesce: only the last value's result stays on screen
     for value in (2.2, 2.4, 2.6):
         _type_value(app, "omega1_deg_s", value)
-    expected = _peak_for(2.6)
-    app.wait_peak_is(expected)
+    app.wait_peak_is(_peak_for(2.6))
     server_ms = float(app.page.locator(".ws-server-ms").first.inner_text())
-    # the same with the WebGL 3D view switched off (software GL is most of the browser's work here)
-    app.page.locator(".ws-show3d input").first.click()
-    app.page.wait_for_timeout(500)
-    no3d, old = [], app.peak_M_text()
-    for value in (1.0, 1.8, 0.9):
-        t0 = time.perf_counter()
-        _type_value(app, "omega1_deg_s", value)
-        old = _wait_peak_change(app, old)
-        no3d.append(time.perf_counter() - t0)
-        assert old == _peak_for(value)
-    ms = lambda xs: ", ".join(f"{1000 * x:.0f}" for x in xs)  # noqa: E731
-    report = (f"\n[latency] value entered -> updated summary, end to end in headless Chromium: with 3D view "
-              f"{ms(latencies)} ms (median {1000 * statistics.median(latencies):.0f} ms), slider drag release "
-              f"{1000 * drag_latency:.0f} ms; 3D view off {ms(no3d)} ms (median {1000 * statistics.median(no3d):.0f} ms); "
-              f"server part of the last run {server_ms:.0f} ms")
+    ms = lambda key, runs: ", ".join(f"{r[key]:.0f}" for r in runs)  # noqa: E731
+    med = lambda key, runs: statistics.median(r[key] for r in runs)  # noqa: E731
+    report = (f"\n[latency] Fig. 1, page clock, input event -> summary shown: typed {ms('summary_ms', typed)} ms "
+              f"(median {med('summary_ms', typed):.0f}); -> plots and 3D view painted: {ms('painted_ms', typed)} ms "
+              f"(median {med('painted_ms', typed):.0f}); slider drag release -> summary {dragged['summary_ms']:.0f} ms, "
+              f"painted {dragged['painted_ms']:.0f} ms; server part of the last run {server_ms:.0f} ms")
     print(report)
     sys.stderr.write(report + "\n")
     assert app.errors() == [], app.errors()
@@ -169,7 +156,7 @@ def test_fig2_preset_switches_to_retraction(app):
 
 def test_player_advances_the_3d_view(app):
     app.open()
-    before = app.plotly_boom()
+    before = app.drawn_boom()
     app.page.locator(".ws-player button.first").first.click()
     start = app.wait_boom_changes(before)
     n0 = int(wispsim.simulate(wispsim.preset("fig1")).n_links[0])
@@ -178,7 +165,7 @@ def test_player_advances_the_3d_view(app):
     after = app.wait_boom_changes(start)
     app.page.wait_for_timeout(1500)
     app.page.locator(".ws-player button.pause").first.click()
-    later = app.plotly_boom()
+    later = app.drawn_boom()
     assert max(later["z"]) > max(start["z"])  # the boom grows as the Player advances
     cursor = app.page.evaluate("() => { const out = []; for (const m of Bokeh.documents[0].all_models) "
                                "if (m.name === 'cursor') out.push(m.location); return out; }")
@@ -216,7 +203,7 @@ def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
     assert app.peak_M_text() == _fig1_peak()  # previous result kept
     # still works: a later valid change updates the summary
     _type_value(app, "omega1_deg_s", 2.0)
-    assert _wait_peak_change(app, _fig1_peak()) == _peak_for(2.0)
+    assert app.wait_peak_not(_fig1_peak()) == _peak_for(2.0)
     # a valid upload loads (Fig. 2 from a file)
     good = tmp_path / "mine.json"
     good.write_text(wispsim.preset("fig2").with_overrides({"name": "mine"}).to_json())
@@ -242,7 +229,7 @@ def test_url_scenario_round_trip_and_bad_link(app, server):
 def test_library_save_and_load(app):
     app.open()
     _type_value(app, "omega1_deg_s", 2.0)
-    peak2 = _wait_peak_change(app, _fig1_peak())
+    peak2 = app.wait_peak_not(_fig1_peak())
     app.page.get_by_text("Library", exact=True).first.click()
     name = f"browser-test-{time.time():.0f}"
     app.page.locator(".ws-lib-name input").first.fill(name)
@@ -254,7 +241,7 @@ def test_library_save_and_load(app):
     assert peak2.split(".")[0] in row.inner_text()  # peak M listed
     app.page.get_by_text("Single run", exact=True).first.click()
     _type_value(app, "omega1_deg_s", 1.0)
-    _wait_peak_change(app, peak2)
+    app.wait_peak_not(peak2)
     app.page.get_by_text("Library", exact=True).first.click()
     row.click()
     app.page.locator(".ws-lib-load button").first.click()
