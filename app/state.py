@@ -20,7 +20,11 @@ import asyncio
 import json
 import logging
 import math
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import param
@@ -227,6 +231,29 @@ class _RunBuffer:
         out = concat(self.pending) if len(self.pending) > 1 else self.pending[0]
         self.pending, self.last_push = [], time.perf_counter()
         return out
+
+
+_nonlinear_pool: ProcessPoolExecutor | None = None
+
+
+def nonlinear_pool() -> ProcessPoolExecutor:
+    """Worker processes for the nonlinear check, shared by the server's sessions.
+
+    A process, not a thread: the nonlinear model steps in Python and holds the GIL most of the
+    time, so in a thread a few seconds of it slowed every other session's slider moves ~4x
+    (benchmarks/bench_dashboard.py). Spawned, since forking a threaded server is unsafe.
+    """
+    global _nonlinear_pool
+    if _nonlinear_pool is None:
+        _nonlinear_pool = ProcessPoolExecutor(max_workers=max(1, (os.cpu_count() or 2) // 2),
+                                              mp_context=multiprocessing.get_context("spawn"))
+    return _nonlinear_pool
+
+
+def discard_nonlinear_pool() -> None:
+    """Forget a broken pool (a worker died); the next check starts a new one."""
+    global _nonlinear_pool
+    _nonlinear_pool = None
 
 
 class AppState(param.Parameterized):
@@ -473,7 +500,10 @@ class AppState(param.Parameterized):
             return
         self.param.update(nonlinear_running=True, nonlinear_message="running the nonlinear model…")
         try:
-            res = await asyncio.to_thread(wispsim.simulate, scn)
+            res = await asyncio.get_running_loop().run_in_executor(nonlinear_pool(), wispsim.simulate, scn)
+        except BrokenProcessPool:
+            discard_nonlinear_pool()
+            msg, res = "The nonlinear worker process stopped (out of memory?); press the button to try again.", None
         except (ImportError, NotImplementedError) as exc:
             msg = f"The nonlinear model is not available: {exc}"
             res = None

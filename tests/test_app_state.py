@@ -230,7 +230,7 @@ def test_pins_and_nonlinear_message(st):
     assert st.pinned == []
 
 
-def test_nonlinear_check_overlays_or_explains():
+def test_nonlinear_check_runs_in_a_worker_process_and_overlays():
     s = AppState()
     small = wispsim.Scenario.from_dict({"spin": {"omega_rad_s": [0.02, 0, 0]},
                                         "deployment": {"operation": "fixed", "initial_length_m": 30.0,
@@ -239,11 +239,27 @@ def test_nonlinear_check_overlays_or_explains():
     s.run_sync()
     asyncio.run(s.check_nonlinear())
     assert not s.nonlinear_running
-    if s.nonlinear_result is not None:
-        assert s.nonlinear_result.model == "nonlinear" and s.nonlinear_message.startswith("nonlinear:")
-        assert s.scenario.data["model"] == "linear"  # the shown run stays linear
-    else:
-        assert "not available" in s.nonlinear_message or "failed" in s.nonlinear_message
+    assert s.nonlinear_result is not None, s.nonlinear_message
+    direct = wispsim.simulate(s.scenario.with_overrides({"model": "nonlinear"}))
+    assert s.nonlinear_result.model == "nonlinear"
+    np.testing.assert_array_equal(s.nonlinear_result.root_moment, direct.root_moment)
+    assert s.nonlinear_message.startswith(f"nonlinear: peak M {direct.summary['peak_root_moment_Nm']:.4g} N·m")
+    assert s.scenario.data["model"] == "linear"  # the shown run stays linear
+
+
+def test_a_dead_nonlinear_worker_is_explained_and_replaced(monkeypatch):
+    from concurrent.futures.process import BrokenProcessPool
+
+    class DeadPool:
+        def submit(self, *a, **k):
+            raise BrokenProcessPool("worker killed")
+
+    s = AppState()
+    s.run_sync()
+    monkeypatch.setattr(app_state, "_nonlinear_pool", DeadPool())
+    asyncio.run(s.check_nonlinear())
+    assert s.nonlinear_result is None and "worker process stopped" in s.nonlinear_message
+    assert app_state._nonlinear_pool is None and not s.nonlinear_running
 
 
 def test_failed_run_keeps_previous_result(st, monkeypatch):

@@ -74,13 +74,13 @@ def reset_probe(page):
     page.evaluate("() => { window.__wsProbe = []; }")
 
 
-def probe_result(page, want_text: str, quiet_ms: int = 600, timeout_ms: int = 90_000) -> dict:
-    """After an input: wait until the summary shows ``want_text`` and no paint followed for
-    ``quiet_ms``; return the times from the (last) input event."""
+def probe_result(page, want_text: str | None, quiet_ms: int = 600, timeout_ms: int = 90_000) -> dict:
+    """After an input: wait until the summary shows ``want_text`` (None: until something was
+    painted) and no paint followed for ``quiet_ms``; return the times from the last input event."""
     page.wait_for_function(
         """([want, quiet]) => { const log = window.__wsProbe; const now = performance.now();
-             const shown = log.some(e => e[1] === 'summary' && e[2] === want);
              const paints = log.filter(e => e[1] === 'painted');
+             const shown = want === null ? paints.length > 0 : log.some(e => e[1] === 'summary' && e[2] === want);
              const last = paints.length ? paints[paints.length - 1][0] : 0;
              return shown && now - last > quiet; }""",
         arg=[want_text, quiet_ms], timeout=timeout_ms, polling=100)
@@ -89,8 +89,10 @@ def probe_result(page, want_text: str, quiet_ms: int = 600, timeout_ms: int = 90
     if not inputs:
         raise AssertionError("no input event was recorded")
     t0 = inputs[-1]
-    shown = [e[0] for e in log if e[1] == "summary" and e[2] == want_text and e[0] >= t0]
     paints = [e[0] for e in log if e[1] == "painted" and e[0] >= t0]
+    if want_text is None:
+        return {"painted_ms": paints[-1] - t0}
+    shown = [e[0] for e in log if e[1] == "summary" and e[2] == want_text and e[0] >= t0]
     return {"summary_ms": shown[0] - t0, "painted_ms": (paints[-1] if paints else shown[0]) - t0}
 
 
