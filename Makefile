@@ -27,6 +27,7 @@ test: venv
 bench: venv
 	$(BIN)/python benchmarks/bench_solver.py
 	$(BIN)/python benchmarks/bench_sweep.py
+	$(BIN)/python benchmarks/bench_dashboard.py
 
 docs: venv
 	$(BIN)/python -c "from wispsim.scenario import scenario_docs_markdown as m; print(m(), end='')" > docs/scenario.md

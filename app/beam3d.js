@@ -61,11 +61,12 @@ export function render({ model, el }) {
     for (const cx of [-L, L]) for (const cy of [-L, L]) for (const cz of [-A, A]) corners.push([cx, cy, cz]);
     const rc = corners.map(rotate);
     const xs = rc.map(c => c[0]), ys = rc.map(c => c[1]);
-    const pad = 34;
-    const scale = view.zoom * Math.min((size.w - 2 * pad) / (Math.max(...xs) - Math.min(...xs)),
-                                       (size.h - 2 * pad) / (Math.max(...ys) - Math.min(...ys)));
+    const pad = {x: 34, top: 74, bottom: 30};  // room for the legend above and the hint below
+    const scale = view.zoom * Math.min((size.w - 2 * pad.x) / (Math.max(...xs) - Math.min(...xs)),
+                                       (size.h - pad.top - pad.bottom) / (Math.max(...ys) - Math.min(...ys)));
     const mx = 0.5 * (Math.max(...xs) + Math.min(...xs)), my = 0.5 * (Math.max(...ys) + Math.min(...ys));
-    const toScreen = (q) => [size.w / 2 + scale * (q[0] - mx), size.h / 2 - scale * (q[1] - my), q[2]];
+    const cy = pad.top + 0.5 * (size.h - pad.top - pad.bottom);
+    const toScreen = (q) => [size.w / 2 + scale * (q[0] - mx), cy - scale * (q[1] - my), q[2]];
     const project = (x, y, z) => toScreen(rotate(normalise(x, y, z, s)));
     const line = (pts, colour, width, dash) => {
       ctx.beginPath(); ctx.strokeStyle = colour; ctx.lineWidth = width; ctx.setLineDash(dash || []);
@@ -83,9 +84,10 @@ export function render({ model, el }) {
     for (const a of [-w, w]) for (const z of [zl, zh]) edges.push([[a, -w, z], [a, w, z]], [[-w, a, z], [w, a, z]]);
     for (const [p, q] of edges) line([project(...p), project(...q)], COLOURS.frame, 1);
     for (const z of niceTicks(zl, zh, 5)) label(project(-w, w, z), fmt(z) + "  ", "#666", "right");
-    for (const v of [-w, 0, w]) {
-      label(project(v, -w * 1.18, zl), fmt(v / s.k), "#666");
-      label(project(w * 1.18, v, zl), fmt(v / s.k), "#666");
+    // lateral ticks at ±w/2 and 0 (not the corners, where the two edges' labels would meet), true metres
+    for (const v of [-w / 2, 0, w / 2]) {
+      label(project(v, -w * 1.2, zl), fmt(v / s.k), COLOURS.b1);
+      label(project(w * 1.2, v, zl), fmt(v / s.k), COLOURS.b2);
     }
 
     // base body B: a cube whose top face is at the exit (faces drawn far to near)
@@ -127,7 +129,7 @@ export function render({ model, el }) {
       ctx.fillStyle = colour; ctx.fillRect(8, 10 + 16 * i, 10, 10);
       ctx.fillStyle = COLOURS.text; ctx.fillText(text, 24, 15 + 16 * i);
     });
-    ctx.fillText(`lateral ×${fmt(s.k)} (labels in m, true scale)`, 8, 15 + 16 * legend.length);
+    ctx.fillText(`lateral ×${fmt(s.k)}; ticks in m, true scale (b₁ red, b₂ green)`, 8, 15 + 16 * legend.length);
     ctx.fillStyle = "#888"; ctx.textAlign = "right";
     ctx.fillText("drag: rotate · wheel: zoom · double-click: reset", size.w - 8, size.h - 10);
     canvas.__boom = {x: Array.from(x), y: Array.from(y), z: Array.from(z)};

@@ -45,7 +45,7 @@ class LibraryView:
                                           css_classes=["ws-lib-save"])
         self.load_btn = pn.widgets.Button(label="Load selected", button_type="success", disabled=True,
                                           css_classes=["ws-lib-load"])
-        self.refresh_btn = pn.widgets.Button(label="Refresh", button_type="light")
+        self.refresh_btn = pn.widgets.Button(label="Refresh", button_type="default")
         self.status = pn.pane.Alert("", alert_type="light", visible=False, sizing_mode="stretch_width",
                                     css_classes=["ws-lib-status"])
         self.table = pn.widgets.Tabulator(

@@ -136,7 +136,7 @@ class Controls:
         self.preset = pn.widgets.Select(label="Preset", options=PRESET_LABELS, value=state.preset,
                                         sizing_mode="stretch_width")
         self._bind("preset", self.preset, [(self.preset, "value")], [self.preset])
-        self.reset = pn.widgets.Button(label="Reset to preset", button_type="light", width=130)
+        self.reset = pn.widgets.Button(label="Reset to preset", button_type="default", width=130)
         self.reset.on_click(self._reset)
         self.description = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
         self.damping_note = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], visible=False)
@@ -341,7 +341,7 @@ def create_app():
 
     # ---- compare --------------------------------------------------------------------------------
     pin_btn = pn.widgets.Button(label="Pin this run", button_type="default", css_classes=["ws-pin"])
-    clear_btn = pn.widgets.Button(label="Clear pins", button_type="light")
+    clear_btn = pn.widgets.Button(label="Clear pins", button_type="default")
     nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning", css_classes=["ws-nl"])
     nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
     zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))

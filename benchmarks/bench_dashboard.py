@@ -64,7 +64,9 @@ def type_omega1(page, value):
     box.fill(str(value))
     reset_probe(page)
     box.press("Enter")
-    return probe_result(page, peak_for(value))
+    out = probe_result(page, peak_for(value))
+    out["server_ms"] = float(page.locator(".ws-server-ms").first.inner_text())
+    return out
 
 
 def main():
@@ -140,6 +142,7 @@ def rows(report):
         ("page open (navigation -> Fig. 1 computed and drawn)", f"{report['page_open_s']:.1f} s"),
         ("typed ω₁ -> summary shows the new peak", _stats(t, "summary_ms")),
         ("typed ω₁ -> plots and 3D view painted", _stats(t, "painted_ms")),
+        ("  of which on the server (validate, solve, build the update)", _stats(t, "server_ms")),
         ("slider drag released -> summary / painted",
          f"{report['drag']['summary_ms']:.0f} ms / {report['drag']['painted_ms']:.0f} ms"),
         ("Player step -> 3D view redrawn", _stats(report["player_step"], "painted_ms")),
@@ -164,8 +167,8 @@ def write_docs(report):
              "Every new value was checked against `wispsim.simulate` first. The case is Fig. 1 "
              "(1992 outputs, 26 stage switches).", "",
              "| measurement | result |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows(report)]
-    lines += ["", "Where the time goes: the solver takes 15–60 ms of it; the rest is Panel/Bokeh messaging and "
-              "the browser drawing the three Bokeh plots. The 3D view is a 2D-canvas drawing (app/beam3d.js): "
+    lines += ["", "Where the time goes: the server's part is in the table; the rest is the websocket messages and "
+              "the browser drawing the summary, the three Bokeh plots and the 3D view. The 3D view is a 2D-canvas drawing (app/beam3d.js): "
               "with plotly's WebGL scene, software rendering on a machine without a GPU cost ~1.3 s of the "
               "page's main thread per update and ~7 s at page open."]
     (ROOT / "docs" / "dashboard-latency.md").write_text("\n".join(lines) + "\n")
