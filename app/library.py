@@ -13,10 +13,7 @@ import pandas as pd
 import panel as pn
 from panel.io.state import set_curdoc
 
-try:
-    from .library_store import LibraryError, LibraryStore
-except ImportError:  # served by `panel serve app`: sibling modules import directly
-    from library_store import LibraryError, LibraryStore
+from library_store import LibraryError, LibraryStore  # a sibling module: app/ is on sys.path (main.py)
 
 COLUMNS = ["id", "name", "note", "saved (UTC)", "peak M (N·m)", "% allowable", "peak tip (m)"]
 REFRESH_MS = 5000

@@ -26,6 +26,7 @@ import wispsim  # noqa: E402
 from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
 from library_store import LibraryStore, default_path  # noqa: E402
+import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 
@@ -236,12 +237,6 @@ class Controls:
 
 
 def _sweep_tab(state: AppState, select_single_run):
-    try:
-        import sweep_view  # written by the sweep engineer; optional
-    except ImportError as exc:
-        return pn.pane.Markdown(f"### Sweeps are not available\nThe sweep view (`app/sweep_view.py`) is not "
-                                f"installed in this build ({exc}).")
-
     def on_select(scenario):
         state.load_scenario(scenario, preset="custom", run=True, message=f"Loaded from the sweep: {scenario.data['name']}")
         select_single_run()

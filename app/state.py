@@ -17,6 +17,7 @@ windows and results of runs that a newer request has superseded.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import logging
 import math
@@ -43,11 +44,7 @@ STREAM_CHUNK_POINTS = 300
 # Windows are pushed to the browser at most this often while a run streams (fast runs: one push).
 STREAM_PUSH_INTERVAL_S = 0.15
 
-try:  # the streaming entry points of the core; fall back to chunking a full result
-    from wispsim import concat_results as _concat_results
-    from wispsim import simulate_stream as _simulate_stream
-except ImportError:  # pragma: no cover - older core
-    _simulate_stream = _concat_results = None
+from wispsim import concat_results, simulate_stream
 
 
 @dataclass(frozen=True)
@@ -179,33 +176,22 @@ def _reject_constant(name):
 
 
 def _chunked(result, n):
-    """Fallback stream: the rows of a full result in windows (same code path as simulate_stream)."""
+    """The rows of a full (nonlinear) result in windows, shaped like simulate_stream's."""
     total = len(result.t)
     fields = ("t", "length", "n_links", "d", "tip_x", "tip_y", "root_moment_1", "root_moment_2", "q", "qdot",
               "x_particles", "y_particles", "omega")
-    import dataclasses
     for a in range(0, total, n):
         b = min(total, a + n)
-        part = dataclasses.replace(result, **{f: getattr(result, f)[a:b] for f in fields})
-        yield b / total, part
+        yield b / total, dataclasses.replace(result, **{f: getattr(result, f)[a:b] for f in fields})
 
 
 def stream(scenario: Scenario, chunk_points: int = STREAM_CHUNK_POINTS):
-    """(progress, partial Result) windows of one run."""
-    if _simulate_stream is not None and scenario.data["model"] == "linear":
-        yield from _simulate_stream(scenario, chunk_points=chunk_points)
+    """(progress, partial Result) windows of one run: the linear solver streams as it advances;
+    the nonlinear model (uploaded scenarios may ask for it) returns whole, then is windowed."""
+    if scenario.data["model"] == "linear":
+        yield from simulate_stream(scenario, chunk_points=chunk_points)
     else:
         yield from _chunked(wispsim.simulate(scenario), chunk_points)
-
-
-def concat(parts):
-    if _concat_results is not None:
-        return _concat_results(parts)
-    import dataclasses  # pragma: no cover
-    import numpy as np
-    fields = ("t", "length", "n_links", "d", "tip_x", "tip_y", "root_moment_1", "root_moment_2", "q", "qdot",
-              "x_particles", "y_particles", "omega")
-    return dataclasses.replace(parts[0], **{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
 
 
 def describe_error(exc: ScenarioError) -> str:
@@ -228,7 +214,7 @@ class _RunBuffer:
         return time.perf_counter() - self.last_push >= STREAM_PUSH_INTERVAL_S
 
     def take(self):
-        out = concat(self.pending) if len(self.pending) > 1 else self.pending[0]
+        out = concat_results(self.pending) if len(self.pending) > 1 else self.pending[0]
         self.pending, self.last_push = [], time.perf_counter()
         return out
 
@@ -468,7 +454,7 @@ class AppState(param.Parameterized):
     def _finish(self, gen, scn, run):
         if gen != self.generation:
             return
-        result = concat(run.parts)
+        result = concat_results(run.parts)
         if run.pending:
             self.chunk = (gen, run.take(), 1.0)
         self.last_latency_s = time.perf_counter() - self._run_requested_at
@@ -504,9 +490,6 @@ class AppState(param.Parameterized):
         except BrokenProcessPool:
             discard_nonlinear_pool()
             msg, res = "The nonlinear worker process stopped (out of memory?); press the button to try again.", None
-        except (ImportError, NotImplementedError) as exc:
-            msg = f"The nonlinear model is not available: {exc}"
-            res = None
         except (wispsim.SimulationError, ScenarioError, ValueError) as exc:
             msg = f"The nonlinear run failed: {exc}"
             res = None

@@ -91,6 +91,11 @@ class AppPage:
             self.page.goto(self.base_url + query)
         self.page.wait_for_function(f"() => ({self._PEAK_JS})() !== null", timeout=timeout_ms)
         self.wait_idle()
+        deadline = time.time() + timeout_ms / 1000
+        while self.drawn_boom() is None:  # the 3D view has drawn the run
+            if time.time() > deadline:
+                raise AssertionError("the 3D view never drew the boom")
+            self.page.wait_for_timeout(100)
         return self
 
     def wait_idle(self, timeout_ms: int = 90000):
