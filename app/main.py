@@ -399,6 +399,8 @@ def create_app():
         status,
         sizing_mode="stretch_width",
     )
+    # not dynamic: a Tabulator first rendered in a lazily built tab fetched its theme from a CDN,
+    # which fails on a closed network (tests/browser: test_library_save_and_load)
     tabs = pn.Tabs(("Single run", single), ("Library", library.panel), sizing_mode="stretch_width", dynamic=False)
 
     def select_single_run():

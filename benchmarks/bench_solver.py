@@ -134,7 +134,9 @@ def write_docs(report):
               "(exact for frozen coefficients; the step, at most 1 s, follows the inputs' timescale and "
               "at most 40 rad of phase of the fastest kept mode), computes "
               "all step exponentials in one vectorised scaling-and-squaring call and reuses them over a held "
-              "length; modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk."]
+              "length; modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
+              "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "
+              "[dashboard-latency.md](dashboard-latency.md), from `benchmarks/bench_dashboard.py`."]
     Path(__file__).resolve().parent.parent.joinpath("docs", "performance.md").write_text("\n".join(lines) + "\n")
 
 

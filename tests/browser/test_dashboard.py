@@ -17,6 +17,7 @@ import urllib.request
 import zlib
 
 import pytest
+from conftest import AppPage
 from harness import install_probe, probe_result, reset_probe, watch_summary
 
 import wispsim
@@ -226,7 +227,9 @@ def test_url_scenario_round_trip_and_bad_link(app, server):
     assert app.errors() == []
 
 
-def test_library_save_and_load(app):
+def test_library_save_and_load(app, browser, server):
+    other = AppPage(browser.new_page(), server["url"]).open()  # another engineer's session
+    other.page.get_by_text("Library", exact=True).first.click()
     app.open()
     _type_value(app, "omega1_deg_s", 2.0)
     peak2 = app.wait_peak_not(_fig1_peak())
@@ -239,6 +242,9 @@ def test_library_save_and_load(app):
     row = app.page.locator(".ws-lib-table .tabulator-row", has_text=name).first
     row.wait_for(timeout=UPDATE_TIMEOUT_MS)
     assert peak2.split(".")[0] in row.inner_text()  # peak M listed
+    # the other session's list picks the entry up by itself (revision poll, every few seconds)
+    other.page.locator(".ws-lib-table .tabulator-row", has_text=name).first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    other.page.close()
     app.page.get_by_text("Single run", exact=True).first.click()
     _type_value(app, "omega1_deg_s", 1.0)
     app.wait_peak_not(peak2)
