@@ -6,6 +6,7 @@ Starts `panel serve app` (tests/browser/harness.py, the same harness as the brow
 the page and measures, from the user's input event:
   * a typed value of ω₁ (Enter) -> the summary shows the new peak, and -> plots and 3D view painted;
   * a slider drag released -> the same two;
+  * a preset chosen (every widget changes at once) -> the same two;
   * one Player step -> the 3D view redrawn;
   * typed values while a second browser session runs the nonlinear check (seconds of CPU in a
     worker thread), which shows whether computations block other sessions.
@@ -103,6 +104,15 @@ def main():
             shown = float(page.locator(".ws-w-omega1_deg_s input").first.input_value())
             report["drag"] = probe_result(page, peak_for(shown))
 
+            presets = []
+            for index, name in ((1, "fig2"), (3, "fig5"), (4, "fig6"), (0, "fig1")):
+                reset_probe(page)
+                page.evaluate("() => window.__wsProbe.push([performance.now(), 'input'])")  # a select's change
+                page.locator(".ws-w-preset select").first.select_option(index=index)  # event is not composed
+                want = f"{wispsim.simulate(wispsim.preset(name)).summary['peak_root_moment_Nm']:.4g}"
+                presets.append(probe_result(page, want))
+            report["preset"] = presets
+
             steps = []
             for _ in range(5):
                 reset_probe(page)
@@ -145,6 +155,8 @@ def rows(report):
         ("  of which on the server (validate, solve, build the update)", _stats(t, "server_ms")),
         ("slider drag released -> summary / painted",
          f"{report['drag']['summary_ms']:.0f} ms / {report['drag']['painted_ms']:.0f} ms"),
+        ("preset chosen (Figs. 2, 5, 6, 1) -> summary", _stats(report["preset"], "summary_ms")),
+        ("preset chosen -> painted", _stats(report["preset"], "painted_ms")),
         ("Player step -> 3D view redrawn", _stats(report["player_step"], "painted_ms")),
     ] + ([("typed ω₁ while another session runs the nonlinear check -> summary", _stats(b, "summary_ms")),
           ("the same -> painted", _stats(b, "painted_ms"))] if b else
