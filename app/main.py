@@ -412,8 +412,9 @@ def create_app():
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",
         logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
         sidebar_width=360, raw_css=[CSS],
-        sidebar=controls.sidebar() + [files_card],
-        main=[banner, tabs],
+        # one root per area: Bokeh re-walks every model of the document for each root it adds
+        sidebar=[pn.Column(*controls.sidebar(), files_card, sizing_mode="stretch_width", margin=0)],
+        main=[pn.Column(banner, tabs, sizing_mode="stretch_width", margin=0)],
     )
 
     on_message()
