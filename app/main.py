@@ -272,7 +272,7 @@ def create_app():
     banner = pn.pane.Alert("", alert_type="info", visible=False, sizing_mode="stretch_width", margin=(0, 5),
                            css_classes=["ws-banner"])
     # always shown (toggling visibility re-lays out the page on every run): blue while streaming
-    progress = pn.indicators.Progress(value=100, max=100, bar_color="success", height=8,
+    progress = pn.indicators.Progress(value=100, max=100, bar_color="success", height=8, css_classes=["ws-progress"],
                                       sizing_mode="stretch_width", margin=(2, 10))
     status = pn.pane.HTML("", css_classes=["ws-status"], stylesheets=[CSS], sizing_mode="stretch_width", margin=(0, 10))
     summary = pn.pane.HTML(summary_html(state.result), stylesheets=[CSS], sizing_mode="stretch_width",

@@ -227,6 +227,41 @@ def test_url_scenario_round_trip_and_bad_link(app, server):
     assert app.errors() == []
 
 
+STREAM_RECORDER_JS = """
+window.__streamSamples = [];
+setInterval(() => {
+  if (!window.Bokeh || !Bokeh.documents.length) return;
+  let n = null, progress = null;
+  for (const m of Bokeh.documents[0].all_models) {
+    if (m.name === "live" && m.data !== undefined) {
+      const t = m.data instanceof Map ? m.data.get("t") : m.data.t;
+      n = t ? t.length : 0;
+    }
+    if (m.css_classes && m.css_classes.includes("ws-progress")) progress = m.value;
+  }
+  window.__streamSamples.push([n, progress]);
+}, 25);
+"""
+
+
+def test_a_long_run_streams_into_the_plots_with_progress(app):
+    """A fine-grained run (L = 0.5 m, 0.1 s output, ν = 8: ~44k outputs, seconds of solving) fills
+    the plots window by window while the progress bar advances, and ends with the core's numbers."""
+    overrides = {"chain": {"link_length_m": 0.5, "modes": 8}, "output": {"dt_s": 0.1}, "deployment": {"hold_s": 3000.0}}
+    ref = wispsim.simulate(wispsim.preset("fig1").with_overrides(
+        {"chain.link_length_m": 0.5, "chain.modes": 8, "output.dt_s": 0.1, "deployment.hold_s": 3000.0}))
+    app.page.add_init_script(STREAM_RECORDER_JS)
+    app.page.goto(app.base_url + "?" + urllib.parse.urlencode({"preset": "fig1", "s": json.dumps(overrides)}))
+    app.wait_peak_is(f"{ref.summary['peak_root_moment_Nm']:.4g}")
+    samples = app.page.evaluate("() => window.__streamSamples")
+    partial = [(n, p) for n, p in samples if n is not None and 0 < n < len(ref.t)]
+    assert partial, "the plots never showed a partial run"
+    assert any(p is not None and 0 < p < 100 for _, p in partial), "no intermediate progress was shown"
+    assert [n for n, _ in partial] == sorted(n for n, _ in partial)  # windows only ever add rows
+    assert len(app.source("live")["t"]) == len(ref.t)
+    assert app.errors() == []
+
+
 def test_library_save_and_load(app, browser, server):
     other = AppPage(browser.new_page(), server["url"]).open()  # another engineer's session
     other.page.get_by_text("Library", exact=True).first.click()
