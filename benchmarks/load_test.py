@@ -180,6 +180,15 @@ def import_panel_models() -> None:
             pass
 
 
+def import_app_models(app: Path) -> None:
+    """...and the app's own component (the 3D view, app/beam3d.py), as a browser loads its JS.
+    Panel names its model after the class and a per-process count, so it is imported once, by the
+    module name the server uses."""
+    if str(app) not in sys.path:
+        sys.path.insert(0, str(app))
+    importlib.import_module("beam3d")
+
+
 # Stable hooks on the app's widgets (Bokeh `tags` or `css_classes`, which Panel passes to the model).
 OMEGA1_HOOKS = ("omega1", "ws-w-omega1_deg_s")
 SUMMARY_HOOKS = ("summary", "ws-summary")
@@ -449,6 +458,7 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
     """Run the load test; returns the report (see ``format_report``). Bounded: every wait has a limit."""
     assert 1 <= sessions <= 200 and 0 < duration <= 3600 and 1 <= max_updates <= 100_000 and 1 <= rounds <= 10
     import_panel_models()
+    import_app_models(Path(app).resolve())
     workdir = Path(tempfile.mkdtemp(prefix="wispsim-load-"))
     server = Server(free_port(), check_ms, lifetime_ms, num_threads, workdir, app=Path(app).resolve())
     report: dict = {"sessions": sessions, "duration_s": duration, "think_s": think_s, "rounds": rounds,
