@@ -171,6 +171,18 @@ def test_player_advances_the_3d_view(app):
     cursor = app.page.evaluate("() => { const out = []; for (const m of Bokeh.documents[0].all_models) "
                                "if (m.name === 'cursor') out.push(m.location); return out; }")
     assert len(cursor) == 3 and len(set(cursor)) == 1 and cursor[0] > 0  # the shared time cursor moved
+    # the view rotates and zooms in the browser: redraws of the same boom, nothing sent to the server
+    canvas = app.page.locator(".ws-beam3d-canvas").first
+    draws = lambda: int(canvas.get_attribute("data-draws"))  # noqa: E731
+    app.page.wait_for_timeout(500)  # a Player step already on its way when paused lands first
+    box, before_draws, shown = canvas.bounding_box(), draws(), app.drawn_boom()
+    app.page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    app.page.mouse.down()
+    app.page.mouse.move(box["x"] + box["width"] / 2 + 80, box["y"] + box["height"] / 2 + 20, steps=5)
+    app.page.mouse.up()
+    app.page.mouse.wheel(0, -300)
+    assert draws() >= before_draws + 5
+    assert app.drawn_boom() == shown
     assert after and app.errors() == []
 
 
