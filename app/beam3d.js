@@ -165,7 +165,9 @@ export function render({ model, el }) {
   }, {passive: false});
   canvas.addEventListener("dblclick", () => { Object.assign(view, HOME); draw(); });
 
-  new ResizeObserver(resize).observe(canvas);
+  const observer = new ResizeObserver(resize);
+  observer.observe(canvas);
+  model.on("remove", () => observer.disconnect());
   model.on("frame", draw);
   model.on("scene", draw);
   model.on("after_layout", resize);

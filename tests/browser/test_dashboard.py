@@ -102,7 +102,7 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
     assert app.errors() == [], app.errors()
 
 
-def test_omega1_changes_the_peak_and_latency(app):
+def test_omega1_changes_the_peak_and_latency(app, artifacts):
     """Typed values and a real slider drag each change the peak to the core's value for that ω₁;
     rapid moves coalesce. Latency is measured on the page's clock (harness.py) and printed."""
     install_probe(app.page)
@@ -139,7 +139,7 @@ def test_omega1_changes_the_peak_and_latency(app):
               f"(median {med('painted_ms', typed):.0f}); slider drag release -> summary {dragged['summary_ms']:.0f} ms, "
               f"painted {dragged['painted_ms']:.0f} ms; server part of the last run {server_ms:.0f} ms")
     print(report)
-    sys.stderr.write(report + "\n")
+    (artifacts / "latency.txt").write_text(report.strip() + "\n", encoding="utf-8")
     assert app.errors() == [], app.errors()
 
 
