@@ -152,10 +152,8 @@ class Controls:
     def _bind(self, pname, main, sources, targets):
         """Widgets -> state on ``sources`` (widget, attribute); state -> every widget in ``targets``."""
         self.widgets[pname] = main
-        self.errors[pname] = pn.pane.HTML("", css_classes=["ws-field-error"], stylesheets=[CSS], visible=False,
-                                          sizing_mode="stretch_width", margin=(0, 10))
         row = targets[0] if len(targets) == 1 else pn.Row(*targets, sizing_mode="stretch_width", margin=0)
-        self.containers[pname] = pn.Column(row, self.errors[pname], margin=0, sizing_mode="stretch_width",
+        self.containers[pname] = pn.Column(row, margin=0, sizing_mode="stretch_width",
                                            css_classes=[f"ws-w-{pname}"])  # stable hook for the tests
         if len(targets) > 1:
             self.inputs[pname] = targets[1]
@@ -185,7 +183,14 @@ class Controls:
             self.state.load_preset(self.state.preset)
 
     def _on_errors(self, *_):
+        """The message under each widget the validator named. A field's error pane is made on its
+        first error: some 40 hidden panes made every page open build 80 more Bokeh models."""
         errs = self.state.errors
+        for pname, msg in errs.items():
+            if pname not in self.errors and pname in self.containers:
+                self.errors[pname] = pn.pane.HTML("", css_classes=["ws-field-error"], stylesheets=[CSS],
+                                                  sizing_mode="stretch_width", margin=(0, 10))
+                self.containers[pname].append(self.errors[pname])
         for pname, pane in self.errors.items():
             msg = errs.get(pname, "")
             pane.object = f"⚠ {html.escape(msg)}" if msg else ""
