@@ -404,8 +404,8 @@ def create_app():
         status,
         sizing_mode="stretch_width",
     )
-    # not dynamic: a Tabulator first rendered in a lazily built tab fetched its theme from a CDN,
-    # which fails on a closed network (tests/browser: test_library_save_and_load)
+    # not dynamic: components first rendered in a lazily built tab link Panel's loading.css from
+    # cdn.holoviz.org (panel 1.9.4), which fails on a closed network (test_library_save_and_load)
     tabs = pn.Tabs(("Single run", single), ("Library", library.panel), sizing_mode="stretch_width", dynamic=False)
 
     def select_single_run():

@@ -84,6 +84,7 @@ class AppPage:
         page.on("console", lambda m: self.console.append((m.type, m.text)))
         page.on("pageerror", lambda e: self.console.append(("pageerror", str(e))))
         page.on("request", lambda r: self.requests.append(r.url))
+        page.on("requestfailed", lambda r: self.console.append(("error", f"request failed: {r.url} ({r.failure})")))
 
     def open(self, query: str = "", timeout_ms: int = 90000):
         with self.page.expect_console_message(lambda m: "Websocket connection 0 is now open" in m.text,

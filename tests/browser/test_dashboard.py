@@ -207,6 +207,17 @@ def test_csv_download_equals_wispsim_run(app, tmp_path):
     assert wispsim.Scenario.from_json(j.read_bytes()) == wispsim.preset("fig1")
 
 
+def test_an_invalid_combination_is_explained_next_to_its_widget(app):
+    app.open()
+    _type_value(app, "final_length_m", 10.0)  # an extrusion that would end shorter than it starts
+    message = app.page.locator(".ws-w-final_length_m .ws-field-error").get_by_text("deployment.final_length_m")
+    message.first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert app.peak_M_text() == _fig1_peak()  # the previous good result stays on screen
+    _type_value(app, "final_length_m", 150.0)
+    message.first.wait_for(state="hidden", timeout=UPDATE_TIMEOUT_MS)
+    assert app.errors() == [], app.errors()  # includes requests that failed (e.g. to a CDN)
+
+
 def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
     app.open()
     bad = tmp_path / "bad.json"
