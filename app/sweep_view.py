@@ -163,7 +163,7 @@ class SweepView(pn.viewable.Viewer):
         self.y_axis.param.watch(lambda e: self._set_range(e.new, self.y_lo, self.y_hi, self._base_or_fig1()), "value")
         self.run_button = pn.widgets.Button(label="Run sweep", color="primary", width=120)
         self.stop_button = pn.widgets.Button(label="Stop", color="default", width=80, disabled=True)
-        self.progress = pn.indicators.Progress(value=0, max=100, width=260, bar_color="primary")
+        self.progress = pn.indicators.Progress(value=0, max=100, width=210, bar_color="primary")  # under the two buttons
         self.status = pn.pane.Markdown("Choose two axes and press **Run sweep**.", sizing_mode="stretch_width")
         self.run_button.on_click(self._on_run_click)
         self.stop_button.on_click(lambda e: self.stop())
