@@ -253,6 +253,12 @@ def _sweep_tab(state: AppState, select_single_run):
         return pn.pane.Markdown(f"### The sweep view failed to start\n`{exc!r}`")
 
 
+def _player_frames(n_outputs: int) -> tuple[float, int]:
+    """(outputs per Player frame, last frame): at most PLAYER_FRAMES frames over a run."""
+    stride = max(1.0, (n_outputs - 1) / (PLAYER_FRAMES - 1))
+    return stride, max(int(round((n_outputs - 1) / stride)), 1)
+
+
 def _query_from_request() -> dict:
     args = pn.state.session_args or {}
     out = {}
@@ -301,11 +307,10 @@ def create_app():
             status.object = (f"<b>{html.escape(r.scenario.data['name'])}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
                              f"solver {1000 * r.compute_time_s:.0f} ms · server update "
                              f"<span class='ws-server-ms'>{1000 * state.last_latency_s:.0f}</span> ms")
-            frames["stride"] = max(1.0, (len(r.t) - 1) / (PLAYER_FRAMES - 1))
+            frames["stride"], last = _player_frames(len(r.t))
             frames["setting"] = True
             try:  # the state put the cursor at the peak tip deflection
-                player.param.update(end=max(int(round((len(r.t) - 1) / frames["stride"])), 1),
-                                    value=int(round(state.cursor / frames["stride"])))
+                player.param.update(end=last, value=int(round(state.cursor / frames["stride"])))
             finally:
                 frames["setting"] = False
             dl_csv.filename = f"{state.file_stem()}.csv"
@@ -321,11 +326,10 @@ def create_app():
 
     # ---- player / 3D controls -------------------------------------------------------------------
     # the Player steps through at most PLAYER_FRAMES frames of the run; frame -> output index
-    n0 = len(state.result.t) if state.result is not None else 2
-    frames = {"stride": max(1.0, (n0 - 1) / (PLAYER_FRAMES - 1)), "setting": False}
-    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0,
-                               end=max(int(round((n0 - 1) / frames["stride"])), 1),
-                               value=int(round(state.cursor / frames["stride"])), interval=120, loop_policy="loop",
+    stride, last = _player_frames(len(state.result.t) if state.result is not None else 2)
+    frames = {"stride": stride, "setting": False}
+    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0, end=last,
+                               value=int(round(state.cursor / stride)), interval=120, loop_policy="loop",
                                show_loop_controls=False, show_value=False, sizing_mode="stretch_width", height=60,
                                scale_buttons=0.8)
 

@@ -17,7 +17,6 @@ windows and results of runs that a newer request has superseded.
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import json
 import logging
 import math
@@ -28,6 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
+import numpy as np
 import param
 
 import wispsim
@@ -175,23 +175,10 @@ def _reject_constant(name):
     raise ValueError(f"{name} is not a finite number")
 
 
-def _chunked(result, n):
-    """The rows of a full (nonlinear) result in windows, shaped like simulate_stream's."""
-    total = len(result.t)
-    fields = ("t", "length", "n_links", "d", "tip_x", "tip_y", "root_moment_1", "root_moment_2", "q", "qdot",
-              "x_particles", "y_particles", "omega")
-    for a in range(0, total, n):
-        b = min(total, a + n)
-        yield b / total, dataclasses.replace(result, **{f: getattr(result, f)[a:b] for f in fields})
-
-
 def stream(scenario: Scenario, chunk_points: int = STREAM_CHUNK_POINTS):
-    """(progress, partial Result) windows of one run: the linear solver streams as it advances;
-    the nonlinear model (uploaded scenarios may ask for it) returns whole, then is windowed."""
-    if scenario.data["model"] == "linear":
-        yield from simulate_stream(scenario, chunk_points=chunk_points)
-    else:
-        yield from _chunked(wispsim.simulate(scenario), chunk_points)
+    """(progress, partial Result) windows of one run, as the linear solver advances (the
+    nonlinear model, which uploaded scenarios may ask for, arrives as one window)."""
+    return simulate_stream(scenario, chunk_points=chunk_points)
 
 
 def describe_error(exc: ScenarioError) -> str:
@@ -458,10 +445,8 @@ class AppState(param.Parameterized):
         if run.pending:
             self.chunk = (gen, run.take(), 1.0)
         self.last_latency_s = time.perf_counter() - self._run_requested_at
-        s = result.summary
-        cursor = int(round(s["peak_tip_deflection_time_s"] / max(float(result.t[-1]), 1e-9) * (len(result.t) - 1)))
-        self.param.update(scenario=scn, result=result, running=False, progress=1.0,
-                          cursor=min(max(cursor, 0), len(result.t) - 1))
+        at_peak = int(np.argmin(np.abs(result.t - result.summary["peak_tip_deflection_time_s"])))
+        self.param.update(scenario=scn, result=result, running=False, progress=1.0, cursor=at_peak)
 
     def _fail(self, gen, exc):
         if gen != self.generation:

@@ -17,7 +17,6 @@ Each new value is checked against ``wispsim.simulate`` for that ω₁ before its
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import socket
@@ -30,20 +29,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "browser"))
 
-import wispsim  # noqa: E402
-from harness import (CHROMIUM, CHROMIUM_ARGS, install_probe, probe_result, reset_probe,  # noqa: E402
-                     start_server, stop_server, wait_live, watch_summary)
-
-PEAK_JS = """() => { const walk = (root) => { for (const e of root.querySelectorAll('*')) {
-    if (e.classList && e.classList.contains('ws-peak-M')) return e.textContent;
-    if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r !== null) return r; } } return null; };
-  return walk(document); }"""
-
-
-def peak_for(omega1_deg_s: float) -> str:
-    scn = wispsim.preset("fig1").with_overrides({"spin.omega_rad_s": [math.radians(omega1_deg_s), 0.0, 0.0]})
-    return f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
-
+from harness import (CHROMIUM, CHROMIUM_ARGS, PEAK_JS, install_probe, omega1_peak, preset_peak,  # noqa: E402
+                     probe_result, reset_probe, start_server, stop_server, wait_live, watch_summary)
 
 def open_page(browser, url, probe=True):
     page = browser.new_page(viewport={"width": 1366, "height": 768})
@@ -65,7 +52,7 @@ def type_omega1(page, value):
     box.fill(str(value))
     reset_probe(page)
     box.press("Enter")
-    out = probe_result(page, peak_for(value))
+    out = probe_result(page, omega1_peak(value))
     out["server_ms"] = float(page.locator(".ws-server-ms").first.inner_text())
     return out
 
@@ -102,15 +89,14 @@ def main():
             page.mouse.up()
             page.wait_for_function("() => window.__wsProbe.some(e => e[1] === 'summary')", timeout=90_000)
             shown = float(page.locator(".ws-w-omega1_deg_s input").first.input_value())
-            report["drag"] = probe_result(page, peak_for(shown))
+            report["drag"] = probe_result(page, omega1_peak(shown))
 
             presets = []
             for index, name in ((1, "fig2"), (3, "fig5"), (4, "fig6"), (0, "fig1")):
                 reset_probe(page)
                 page.evaluate("() => window.__wsProbe.push([performance.now(), 'input'])")  # a select's change
                 page.locator(".ws-w-preset select").first.select_option(index=index)  # event is not composed
-                want = f"{wispsim.simulate(wispsim.preset(name)).summary['peak_root_moment_Nm']:.4g}"
-                presets.append(probe_result(page, want))
+                presets.append(probe_result(page, preset_peak(name)))
             report["preset"] = presets
 
             steps = []

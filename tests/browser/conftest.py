@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import CHROMIUM, CHROMIUM_ARGS, ROOT, start_server, stop_server, wait_live  # noqa: E402
+from harness import (CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, PEAK_JS, ROOT, start_server,  # noqa: E402
+                     stop_server, wait_live)
 
 ARTIFACTS = ROOT / "test-artifacts"
 SERVER_START_TIMEOUT_S = 90
@@ -90,7 +91,7 @@ class AppPage:
         with self.page.expect_console_message(lambda m: "Websocket connection 0 is now open" in m.text,
                                               timeout=timeout_ms):
             self.page.goto(self.base_url + query)
-        self.page.wait_for_function(f"() => ({self._PEAK_JS})() !== null", timeout=timeout_ms)
+        self.page.wait_for_function(f"() => ({PEAK_JS})() !== null", timeout=timeout_ms)
         self.wait_idle()
         deadline = time.time() + timeout_ms / 1000
         while self.drawn_boom() is None:  # the 3D view has drawn the run
@@ -109,21 +110,16 @@ class AppPage:
     def text(self, selector: str) -> str:
         return self.page.locator(selector).first.inner_text()
 
-    _PEAK_JS = """() => { const walk = (root) => { for (const e of root.querySelectorAll('*')) {
-          if (e.classList && e.classList.contains('ws-peak-M')) return e.textContent;
-          if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r !== null) return r; } } return null; };
-        return walk(document); }"""
-
     def peak_M_text(self) -> str:
         """The peak root moment shown in the summary card (4 significant digits)."""
-        return self.page.evaluate(self._PEAK_JS)
+        return self.page.evaluate(PEAK_JS)
 
     def wait_peak_is(self, want: str, timeout_ms: int = 90000) -> str:
-        self.page.wait_for_function(f"(want) => ({self._PEAK_JS})() === want", arg=want, timeout=timeout_ms)
+        self.page.wait_for_function(f"(want) => ({PEAK_JS})() === want", arg=want, timeout=timeout_ms)
         return want
 
     def wait_peak_not(self, old: str, timeout_ms: int = 90000) -> str:
-        self.page.wait_for_function(f"(old) => {{ const v = ({self._PEAK_JS})(); return v !== null && v !== old; }}",
+        self.page.wait_for_function(f"(old) => {{ const v = ({PEAK_JS})(); return v !== null && v !== old; }}",
                                     arg=old, timeout=timeout_ms)
         return self.peak_M_text()
 
@@ -156,14 +152,9 @@ class AppPage:
 
     def drawn_boom(self):
         """x, y, z of the boom as last drawn on the 3D view's canvas in the page (beam3d.js)."""
-        return self.page.evaluate(
-            """() => {
-                const walk = (root) => { for (const e of root.querySelectorAll('*')) {
-                    if (e.classList && e.classList.contains('ws-beam3d-canvas')) return e;
-                    if (e.shadowRoot) { const r = walk(e.shadowRoot); if (r) return r; } } return null; };
-                const canvas = walk(document);
-                return canvas && canvas.__boom ? canvas.__boom : null;
-            }""")
+        return self.page.evaluate("() => { " + FIND_BY_CLASS_JS + """
+            const canvas = findByClass(document, 'ws-beam3d-canvas');
+            return canvas && canvas.__boom ? canvas.__boom : null; }""")
 
 
 @pytest.fixture

@@ -12,6 +12,8 @@ the polling and round trips, and stalls whenever the page's main thread is busy.
 
 from __future__ import annotations
 
+import functools
+import math
 import os
 import signal
 import subprocess
@@ -19,6 +21,8 @@ import sys
 import time
 import urllib.request
 from pathlib import Path
+
+import wispsim
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"  # Debian's; Playwright cannot download its own browser here
@@ -46,17 +50,41 @@ PROBE_INIT_JS = r"""
 })();
 """
 
-WATCH_SUMMARY_JS = r"""() => {
-  const find = (root) => { for (const e of root.querySelectorAll('*')) {
-      if (e.classList && e.classList.contains('ws-peak-M')) return e;
-      if (e.shadowRoot) { const r = find(e.shadowRoot); if (r) return r; } } return null; };
-  const el = find(document);
+# Panel renders components in shadow DOM: document.querySelector does not see into them.
+FIND_BY_CLASS_JS = """function findByClass(root, cls) {
+  for (const e of root.querySelectorAll('*')) {
+    if (e.classList && e.classList.contains(cls)) return e;
+    if (e.shadowRoot) { const r = findByClass(e.shadowRoot, cls); if (r) return r; } }
+  return null; }"""
+
+# the peak root moment shown in the summary card (4 significant digits), or null
+PEAK_JS = ("() => { " + FIND_BY_CLASS_JS +
+           " const e = findByClass(document, 'ws-peak-M'); return e ? e.textContent : null; }")
+
+WATCH_SUMMARY_JS = "() => { " + FIND_BY_CLASS_JS + """
+  const el = findByClass(document, 'ws-peak-M');
   if (!el) return false;
-  new MutationObserver(() => { const now = find(document);
+  new MutationObserver(() => { const now = findByClass(document, 'ws-peak-M');
       window.__wsProbe.push([performance.now(), "summary", now ? now.textContent : null]); })
     .observe(el.getRootNode(), {subtree: true, childList: true, characterData: true});
   return true;
 }"""
+
+
+def shown_peak(scenario) -> str:
+    """The summary card's peak root moment for ``scenario``, computed by the core."""
+    return f"{wispsim.simulate(scenario).summary['peak_root_moment_Nm']:.4g}"
+
+
+@functools.lru_cache(maxsize=None)
+def preset_peak(name: str) -> str:
+    return shown_peak(wispsim.preset(name))
+
+
+def omega1_peak(omega1_deg_s: float, preset: str = "fig1") -> str:
+    """The same for ``preset`` with ω = (ω₁, 0, 0), ω₁ in deg/s as typed in the dashboard."""
+    return shown_peak(wispsim.preset(preset).with_overrides(
+        {"spin.omega_rad_s": [math.radians(omega1_deg_s), 0.0, 0.0]}))
 
 
 def install_probe(page):

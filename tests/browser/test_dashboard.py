@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import csv
-import functools
 import io
 import json
-import math
 import re
 import statistics
 import subprocess
@@ -18,7 +16,8 @@ import zlib
 
 import pytest
 from conftest import AppPage
-from harness import install_probe, probe_result, reset_probe, watch_summary
+from harness import (install_probe, omega1_peak, preset_peak, probe_result, reset_probe, shown_peak,
+                     watch_summary)
 
 import wispsim
 
@@ -26,16 +25,6 @@ pytestmark = pytest.mark.browser
 
 BIN = __import__("pathlib").Path(sys.executable).parent
 UPDATE_TIMEOUT_MS = 90_000  # a hang detector, not a latency limit (latency is measured and printed)
-
-
-@functools.lru_cache(maxsize=None)
-def _fig1_peak() -> str:
-    return f"{wispsim.simulate(wispsim.preset('fig1')).summary['peak_root_moment_Nm']:.4g}"
-
-
-def _peak_for(omega1_deg_s: float, preset: str = "fig1") -> str:
-    scn = wispsim.preset(preset).with_overrides({"spin.omega_rad_s": [omega1_deg_s * math.pi / 180, 0.0, 0.0]})
-    return f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
 
 
 def _type_value(app, pname: str, value):
@@ -76,7 +65,7 @@ def test_page_loads_offline_with_fig1_computed_and_no_console_errors(app, server
     app.open()
     assert app.errors() == [], app.errors()
     # Fig. 1 already computed: the summary and the plots' data
-    assert app.peak_M_text() == _fig1_peak()
+    assert app.peak_M_text() == preset_peak("fig1")
     live, n = _sources_summary(app)
     ref = wispsim.simulate(wispsim.preset("fig1"))
     assert n == len(ref.t)
@@ -107,13 +96,13 @@ def test_omega1_changes_the_peak_and_latency(app, artifacts):
     rapid moves coalesce. Latency is measured on the page's clock (harness.py) and printed."""
     install_probe(app.page)
     app.open()
-    assert app.peak_M_text() == _fig1_peak()
+    assert app.peak_M_text() == preset_peak("fig1")
     watch_summary(app.page)
     typed = []
     for value in (2.0, 1.5, 0.5, 1.2, 0.8):
         reset_probe(app.page)
         _type_value(app, "omega1_deg_s", value)
-        typed.append(probe_result(app.page, _peak_for(value)))
+        typed.append(probe_result(app.page, omega1_peak(value)))
     # a real drag of the slider handle: release -> updated summary
     handle = app.page.locator(".ws-w-omega1_deg_s .noUi-handle").first
     box = handle.bounding_box()
@@ -126,11 +115,11 @@ def test_omega1_changes_the_peak_and_latency(app, artifacts):
     app.page.wait_for_function("() => window.__wsProbe.some(e => e[1] === 'summary')", timeout=UPDATE_TIMEOUT_MS)
     shown = float(app.page.locator(".ws-w-omega1_deg_s input").first.input_value())
     assert shown > 0.8
-    dragged = probe_result(app.page, _peak_for(shown))
+    dragged = probe_result(app.page, omega1_peak(shown))
     # rapid moves coalesce: only the last value's result stays on screen
     for value in (2.2, 2.4, 2.6):
         _type_value(app, "omega1_deg_s", value)
-    app.wait_peak_is(_peak_for(2.6))
+    app.wait_peak_is(omega1_peak(2.6))
     server_ms = float(app.page.locator(".ws-server-ms").first.inner_text())
     ms = lambda key, runs: ", ".join(f"{r[key]:.0f}" for r in runs)  # noqa: E731
     med = lambda key, runs: statistics.median(r[key] for r in runs)  # noqa: E731
@@ -150,7 +139,7 @@ def test_fig2_preset_switches_to_retraction(app):
     live = app.source("live")
     assert live["length"][0] == pytest.approx(150.0) and live["length"][-1] == pytest.approx(15.0)
     assert all(b <= a + 1e-9 for a, b in zip(live["length"], live["length"][1:]))
-    assert app.peak_M_text() == f"{wispsim.simulate(wispsim.preset('fig2')).summary['peak_root_moment_Nm']:.4g}"
+    assert app.peak_M_text() == preset_peak("fig2")
     assert "preset=fig2" in app.page.url  # the URL follows the scenario
     assert app.errors() == []
 
@@ -212,7 +201,7 @@ def test_an_invalid_combination_is_explained_next_to_its_widget(app):
     _type_value(app, "final_length_m", 10.0)  # an extrusion that would end shorter than it starts
     message = app.page.locator(".ws-w-final_length_m .ws-field-error").get_by_text("deployment.final_length_m")
     message.first.wait_for(timeout=UPDATE_TIMEOUT_MS)
-    assert app.peak_M_text() == _fig1_peak()  # the previous good result stays on screen
+    assert app.peak_M_text() == preset_peak("fig1")  # the previous good result stays on screen
     _type_value(app, "final_length_m", 150.0)
     message.first.wait_for(state="hidden", timeout=UPDATE_TIMEOUT_MS)
     assert app.errors() == [], app.errors()  # includes requests that failed (e.g. to a CDN)
@@ -224,10 +213,10 @@ def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
     bad.write_text('{"deployment": {"v_max_m_s": "fast"}, "spin": {"omega_rad_s": [1, 2]}')
     app.page.locator(".ws-upload input[type=file]").first.set_input_files(str(bad))
     app.page.get_by_text("bad.json was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
-    assert app.peak_M_text() == _fig1_peak()  # previous result kept
+    assert app.peak_M_text() == preset_peak("fig1")  # previous result kept
     # still works: a later valid change updates the summary
     _type_value(app, "omega1_deg_s", 2.0)
-    assert app.wait_peak_not(_fig1_peak()) == _peak_for(2.0)
+    assert app.wait_peak_not(preset_peak("fig1")) == omega1_peak(2.0)
     # a valid upload loads (Fig. 2 from a file)
     good = tmp_path / "mine.json"
     good.write_text(wispsim.preset("fig2").with_overrides({"name": "mine"}).to_json())
@@ -242,11 +231,11 @@ def test_url_scenario_round_trip_and_bad_link(app, server):
     q = urllib.parse.urlencode({"preset": "fig1", "s": json.dumps({"spin": {"omega_rad_s": [0.03, 0.0, 0.0]},
                                                                     "deployment": {"hold_s": 200.0}})})
     app.open("?" + q)
-    want = f"{wispsim.simulate(scn).summary['peak_root_moment_Nm']:.4g}"
+    want = shown_peak(scn)
     app.wait_peak_is(want)
     app.open("?preset=fig1&s=" + urllib.parse.quote('{"spin": {"omega_rad_s": [9, 0, 0]}}'))
     app.page.get_by_text("The scenario in the link was not loaded").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
-    app.wait_peak_is(_fig1_peak())
+    app.wait_peak_is(preset_peak("fig1"))
     assert app.errors() == []
 
 
@@ -290,7 +279,7 @@ def test_library_save_and_load(app, browser, server):
     other.page.get_by_text("Library", exact=True).first.click()
     app.open()
     _type_value(app, "omega1_deg_s", 2.0)
-    peak2 = app.wait_peak_not(_fig1_peak())
+    peak2 = app.wait_peak_not(preset_peak("fig1"))
     app.page.get_by_text("Library", exact=True).first.click()
     name = f"browser-test-{time.time():.0f}"
     app.page.locator(".ws-lib-name input").first.fill(name)
