@@ -18,7 +18,8 @@ import wispsim
 from wispsim.cli import main
 from wispsim.scenario import ScenarioError
 
-sw = importlib.import_module("wispsim.sweep")  # the module, even if wispsim/__init__ binds the name to the function
+sw = importlib.import_module("wispsim.sweep")  # the package, even if wispsim/__init__ binds the name to the function
+sweep_run = importlib.import_module("wispsim.sweep.run")
 
 DEG = math.pi / 180
 
@@ -109,8 +110,8 @@ def test_cli_resume_skips_finished_rows(tmp_path, monkeypatch, capsys):
         marked.append(",".join(f) + "\n")
     out.write_text(lines[0] + "".join(marked) + lines[4][:25])
     ran = []
-    real = sw.run_chunk
-    monkeypatch.setattr(sw, "run_chunk", lambda base, items: ran.extend(r for r, _ in items) or real(base, items))
+    real = sweep_run.run_chunk
+    monkeypatch.setattr(sweep_run, "run_chunk", lambda base, items: ran.extend(r for r, _ in items) or real(base, items))
     capsys.readouterr()
     assert main(["sweep", spec, "--out", str(out), "--workers", "0", "--resume"]) == 0
     assert sorted(ran) == [3, 4, 5]  # only the missing rows were simulated

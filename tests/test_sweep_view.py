@@ -19,6 +19,7 @@ if str(APP) not in sys.path:
 
 sweep_view = pytest.importorskip("sweep_view")
 sw = importlib.import_module("wispsim.sweep")
+sweep_run = importlib.import_module("wispsim.sweep.run")  # where the runners look up run_chunk
 
 
 def short_fig1():
@@ -115,13 +116,13 @@ def test_bad_inputs_and_the_cap_are_reported_not_raised():
 def test_async_run_updates_progress_and_can_be_stopped(monkeypatch):
     import time
 
-    real_chunk = sw.run_chunk
+    real_chunk = sweep_run.run_chunk
 
     def slow_chunk(base, items):  # 0.1 s per one-row chunk, so the 0.25 s poll sees it part-way
         time.sleep(0.1)
         return real_chunk(base, items)
 
-    monkeypatch.setattr(sw, "run_chunk", slow_chunk)
+    monkeypatch.setattr(sweep_run, "run_chunk", slow_chunk)
     view = small_view([], nx=4, ny=3)
     seen = []
     real_refresh = view.refresh

@@ -88,7 +88,7 @@ def _cmd_figures(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import run_sweep_cli
+    from .sweep.cli import run_sweep_cli
 
     return run_sweep_cli(args)
 
