@@ -18,7 +18,8 @@ import numpy as np
 
 import wispsim
 from wispsim.modal import build_tables
-from wispsim.simulate import Prepared, _reference
+from wispsim.inputs import ScenarioInputs
+from wispsim.models.chain import Prepared, reference
 
 
 def best_of(fn, repeats):
@@ -59,7 +60,7 @@ def main():
     wispsim.simulate(fig1)
     t_fast, fast = best_of(lambda: wispsim.simulate(fig1), 15)
     t_ref, ref = best_of(lambda: wispsim.simulate(fig1, method="reference"), 1)
-    t_naive, naive = best_of(lambda: _reference(Prepared(fig1), rtol=1e-3, atol=1e-6, method="RK45"), 1)
+    t_naive, naive = best_of(lambda: reference(Prepared(ScenarioInputs(fig1)), rtol=1e-3, atol=1e-6, method="RK45"), 1)
     report["fig1"] = {"fast_ms": t_fast * 1e3, "reference_s": t_ref, "naive_s": t_naive,
                       "reference_over_fast": t_ref / t_fast, "naive_over_fast": t_naive / t_fast,
                       "fast_max_deviation": deviation(fast, ref), "naive_max_deviation": deviation(naive, ref)}
@@ -71,7 +72,7 @@ def main():
         fine = fig1.with_overrides({"chain.link_length_m": L})
         wispsim.simulate(fine)
         t_fine, fine_fast = best_of(lambda: wispsim.simulate(fine), 3)
-        n_star = Prepared(fine).plan.n_max
+        n_star = Prepared(ScenarioInputs(fine)).plan.n_max
         entry = {"n_star": n_star, "fast_ms": t_fine * 1e3}
         if L == 1.0 and not args.quick:
             t_fref, fine_ref = best_of(lambda: wispsim.simulate(fine, method="reference"), 1)

@@ -20,7 +20,7 @@ import wispsim  # noqa: E402
 from truths import continuum  # noqa: E402
 from wispsim.chain import stiffness_matrix  # noqa: E402
 from wispsim.modal import plane_modes  # noqa: E402
-from wispsim.simulate import spinning_frequencies  # noqa: E402
+from wispsim import spinning_frequencies  # noqa: E402
 
 RHO, EI = 0.3644, continuum.wisp_EI()
 BETA_L = np.array([1.87510407, 4.69409113, 7.85475744])

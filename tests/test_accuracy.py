@@ -68,9 +68,10 @@ def test_stream_and_batch_equal_simulate():
 def test_non_finite_state_stops_with_time_and_stage():
     """Guard rail (issue 6): a run producing non-finite numbers names the time and stage."""
     from wispsim.integrate import DivergenceError
-    from wispsim.simulate import Prepared, _fast_windows
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models.chain import Prepared, fast_windows
 
-    prep = Prepared(wispsim.preset("fig1"))
+    prep = Prepared(ScenarioInputs(wispsim.preset("fig1")))
     clean = prep.inputs
 
     def poisoned(t, n):
@@ -79,7 +80,7 @@ def test_non_finite_state_stops_with_time_and_stage():
 
     prep.inputs = poisoned
     with pytest.raises(DivergenceError, match=r"t = 50\d(\.\d+)? s \(stage n = \d+\)"):
-        list(_fast_windows(prep, None))
+        list(fast_windows(prep, None))
 
 
 def test_fast_path_with_many_modes_matches_reference():

@@ -1,4 +1,4 @@
-"""The fully nonlinear chain (wispsim.nonlinear, issue 8).
+"""The fully nonlinear chain (wispsim.models.nonlinear).
 
 What is checked, and against what:
 - accelerations at random, strongly deflected states against the independent dense minimal-
@@ -23,7 +23,7 @@ import pytest
 
 import wispsim
 from wispsim.deployment import plan
-from wispsim.nonlinear import Model, Stage, modal_eigensystem, simulate_nonlinear, switch_state
+from wispsim.models.nonlinear import Model, Stage, modal_eigensystem, simulate_nonlinear, switch_state
 from wispsim.scenario import Scenario
 
 try:  # tests/ on sys.path (rootdir-less "prepend" import mode)

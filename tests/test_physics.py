@@ -10,7 +10,7 @@ import wispsim
 from wispsim.chain import spring_moduli, stiffness_matrix
 from wispsim.equations import coefficients
 from wispsim.modal import build_tables, plane_modes, reprojection
-from wispsim.simulate import spinning_frequencies
+from wispsim import spinning_frequencies
 from truths import continuum
 
 RHO, EI = 0.3644, continuum.wisp_EI()
@@ -173,9 +173,10 @@ def test_jacobi_integral_conserved(method, tol):
         "deployment": {"operation": "fixed", "initial_length_m": 60.0, "hold_s": 400.0},
         "output": {"dt_s": 2.0}})
     r = wispsim.simulate(sc, method=method)
-    from wispsim.simulate import Prepared
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models.chain import Prepared
 
-    prep = Prepared(sc)
+    prep = Prepared(ScenarioInputs(sc))
     n = np.array([prep.plan.n_initial])
     d = np.array([prep.r + 60.0 - n[0] * prep.L])
     G, K, f = coefficients(prep.tb, n, np.array([w]), np.zeros((1, 3)), d, np.zeros(1), np.zeros(1))

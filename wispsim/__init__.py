@@ -3,9 +3,9 @@
 from .presets import PRESETS, preset
 from .result import Result
 from .scenario import Scenario, ScenarioError
-from .simulate import SimulationError, concat_results, simulate, simulate_batch, simulate_stream
+from .simulate import SimulationError, concat_results, simulate, simulate_batch, simulate_stream, spinning_frequencies
 from .sweep import sweep
 
 __all__ = ["simulate", "preset", "PRESETS", "Scenario", "ScenarioError", "SimulationError", "Result",
-           "simulate_stream", "simulate_batch", "concat_results", "sweep"]
+           "simulate_stream", "simulate_batch", "concat_results", "spinning_frequencies", "sweep"]
 __version__ = "0.1.0"

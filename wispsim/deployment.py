@@ -55,7 +55,7 @@ class DeploymentPlan:
     operation: str
     initial_length: float
     final_length: float
-    link_length: float
+    link_length: float | None  # None: the plan of a model without stages (no switch times, n = 0)
     t_end: float  # end of the deployment (0 for fixed)
     profile: str
     v: float  # v_max (paper) or peak speed (smooth)
@@ -125,22 +125,22 @@ class DeploymentPlan:
         return self.n_initial + step * passed
 
 
-def plan(dep: dict, link_length: float) -> DeploymentPlan:
-    """Check a deployment block against the link length and work out its timing and stages.
+def plan(dep: dict, link_length: float | None = None) -> DeploymentPlan:
+    """Check a deployment block and work out its timing; with a chain's link length, also its stages.
 
     Cached: the validator and the solver ask for the same plan (treat the result as read-only).
     """
-    return _plan(tuple(sorted(dep.items())), float(link_length))
+    return _plan(tuple(sorted(dep.items())), None if link_length is None else float(link_length))
 
 
 @lru_cache(maxsize=256)
-def _plan(dep_items: tuple, link_length: float) -> DeploymentPlan:
+def _plan(dep_items: tuple, link_length: float | None) -> DeploymentPlan:
     dep = dict(dep_items)
     op = dep["operation"]
     l0 = dep["initial_length_m"]
     lf = l0 if op == "fixed" else dep["final_length_m"]
     L = link_length
-    if L > min(l0, lf) + 1e-12:
+    if L is not None and L > min(l0, lf) + 1e-12:
         name = "deployment.initial_length_m" if l0 <= lf else "deployment.final_length_m"
         raise DeploymentError("chain.link_length_m", f"value {L:g} m is longer than the shortest outside "
                               f"length {min(l0, lf):g} m ({name}); allowed 0 < L <= {min(l0, lf):g} m")
@@ -150,12 +150,12 @@ def _plan(dep_items: tuple, link_length: float) -> DeploymentPlan:
     if op == "retract" and not lf < l0:
         raise DeploymentError("deployment.final_length_m", f"value {lf:g} m must be less than "
                               f"initial_length_m = {l0:g} m for a retraction")
-    eps = 1e-9 * L
-    if op == "extrude":
+    if L is None:
+        n0 = 0
+    elif op == "extrude":
         n0 = int(math.floor(l0 / L + 1e-9))
     else:
-        n0 = int(math.ceil(l0 / L - 1e-9)) - 1
-    n0 = max(n0, 1) if op != "extrude" else n0
+        n0 = max(int(math.ceil(l0 / L - 1e-9)) - 1, 1)
     distance = abs(lf - l0)
     base = dict(operation=op, initial_length=l0, final_length=lf, link_length=L, n_initial=n0,
                 profile=dep["profile"], t_max=dep["t_max_s"], offset=0.0)
@@ -199,7 +199,8 @@ def _plan(dep_items: tuple, link_length: float) -> DeploymentPlan:
             t_end = _solve_end(distance, v, T, offset, retract)
         base["offset"] = offset
         p = DeploymentPlan(t_end=t_end, v=v, **base)
-    p.switch_times = _switch_times(p, eps)
+    if L is not None:
+        p.switch_times = _switch_times(p, 1e-9 * L)
     return p
 
 

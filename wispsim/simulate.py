@@ -1,4 +1,4 @@
-"""``simulate(scenario) -> Result``: stages, switches, outputs (Eqs. 8-32)."""
+"""``simulate(scenario) -> Result``: picks the model named by ``scenario.model`` and times it."""
 
 from __future__ import annotations
 
@@ -6,86 +6,16 @@ import time
 
 import numpy as np
 
-from .deployment import plan as deployment_plan
-from .equations import modal_acceleration, root_moment, system_matrices
-from .integrate import FAST_MAX_STEP_S, SimulationError, integrate_magnus, integrate_reference, step_nodes
-from .modal import tables
-from .motion import SpinHistory
+from .inputs import ScenarioInputs
+from .integrate import SimulationError
+from .models import chain, nonlinear
 from .result import Result
 from .scenario import Scenario
 
+MODELS = {"linear": chain, "nonlinear": nonlinear}
 
-def output_times(total: float, dt: float) -> np.ndarray:
-    t = np.arange(0.0, total + 1e-9 * max(total, 1.0), dt)
-    if t[-1] < total - 1e-9 * max(total, 1.0):
-        t = np.append(t, total)
-    return t
-
-
-# Steps per input timescale for the fast path: 150 keeps x1, y1, M within ~2e-5 of the reference
-# for a 74 s spin-up (tests/test_accuracy.py); with the paper's 300 s spin-up or 1500 s T_max the
-# 1 s cap governs.
-STEPS_PER_TIMESCALE = 150.0
-# Largest phase of the fastest kept mode per step. Magnus-4 is exact for frozen coefficients, but
-# its error from the coefficients' drift grows with the modal frequency: with 12 modes on a 15 m
-# boom (465 rad/s) a 0.67 s step was 5e-4 off the reference in M, 0.1 s 1.6e-5. 40 rad keeps the
-# paper's nu = 4 cases at 1 s steps (34 rad/s at 15 m).
-MAX_PHASE_PER_STEP_RAD = 40.0
-
-
-class Prepared:
-    """Everything about a scenario that does not depend on the integration: plan, inputs, tables."""
-
-    def __init__(self, scenario: Scenario):
-        self.scenario = scenario
-        chain = scenario.chain
-        self.L = chain["link_length_m"]
-        self.r = chain["exit_offset_m"]
-        self.plan = deployment_plan(scenario.deployment, self.L)
-        self.spin = SpinHistory.from_spin(scenario.spin)
-        EI, EJ = scenario.bending_stiffness
-        self.tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, self.L, chain["modes"], self.plan.n_max)
-        self.zeta = np.asarray(scenario.damping)
-        self.total = self.plan.t_end + scenario.deployment["hold_s"]
-        self.t_out = output_times(self.total, scenario.data["output"]["dt_s"])
-        self.breaks = np.concatenate([self.plan.switch_times, [self.plan.t_end], self.spin.breakpoints])
-        omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
-        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
-                            MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
-
-    def input_timescale(self) -> float:
-        """Shortest time over which omega(t) or d(t) change shape: Magnus-4 errors scale as (h/that)^4."""
-        scales = [np.inf]
-        if self.spin.kind == "spinup":
-            scales.append(self.spin.rise_time)
-        elif self.spin.kind == "table":
-            scales.append(np.diff(self.spin.table_t).min())
-        if self.plan.operation != "fixed":
-            scales.append(self.plan.t_end if self.plan.profile == "smooth" else self.plan.t_max)
-        return float(min(scales))
-
-    def inputs(self, t, n):
-        """omega, omega_dot, d, d_dot, d_ddot at times t in stage(s) n (d = r + l - nL)."""
-        omega, omega_dot = self.spin(t)
-        length, l_dot, l_ddot = self.plan.kinematics(t)
-        return omega, omega_dot, self.r + length - n * self.L, l_dot, l_ddot
-
-    def initial_state(self) -> np.ndarray:
-        nu = self.tb.nu
-        s0 = np.zeros(2 * nu + 1)
-        s0[-1] = 1.0
-        if self.scenario.data["initial_state"] == "steady_spin":
-            # Static equilibrium of Eq. 26 at the spin at t = 0, held steady (omega_dot = d_dot = d_ddot = 0).
-            n0 = np.array([self.plan.n_initial])
-            omega, _, d, _, _ = self.inputs(np.array([0.0]), n0)
-            zero3, zero = np.zeros((1, 3)), np.zeros(1)
-            Kt, _, f = system_matrices(self.tb, n0, omega, zero3, d, zero, zero, self.zeta)
-            try:
-                s0[:nu] = np.linalg.solve(Kt[0], f[0])
-            except np.linalg.LinAlgError:
-                raise SimulationError("no steady-spin equilibrium at t = 0 (the spun chain is singular); "
-                                      "use initial_state = rest_undeformed") from None
-        return s0
+__all__ = ["simulate", "simulate_stream", "simulate_batch", "concat_results", "spinning_frequencies",
+           "SimulationError", "MODELS"]
 
 
 def _validated(scenario) -> Scenario:
@@ -93,77 +23,25 @@ def _validated(scenario) -> Scenario:
 
 
 def simulate(scenario: Scenario | dict, method: str = "fast") -> Result:
-    """Simulate a scenario. ``method``: "fast" (Magnus, default) or "reference" (DOP853, rtol 1e-10).
-
-    The nonlinear model (``scenario.model == "nonlinear"``) is handled by ``wispsim.nonlinear``.
-    """
+    """Simulate a scenario with its model. ``method`` (chain models): "fast" (default) or "reference"."""
     scenario = _validated(scenario)
     start = time.perf_counter()
-    if scenario.data["model"] == "nonlinear":
-        from .nonlinear import simulate_nonlinear
-
-        result = simulate_nonlinear(scenario)
-    elif method == "fast":
-        (_, result), = _fast_windows(Prepared(scenario), None)
-    elif method == "reference":
-        result = _reference(Prepared(scenario))
-    else:
-        raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
+    result = MODELS[scenario.data["model"]].simulate(ScenarioInputs(scenario), method)
     result.compute_time_s = time.perf_counter() - start
     return result
 
 
 def simulate_stream(scenario: Scenario | dict, chunk_points: int = 300):
-    """Progressive fast-path simulation: yields (progress 0..1, Result for the next window of output times).
+    """Progressive simulation: yields (progress 0..1, Result for the next window of output times).
 
-    Windows do not overlap; ``concat_results`` of all parts equals ``simulate(scenario)``.
+    Windows do not overlap; ``concat_results`` of all parts equals ``simulate(scenario)``. A model
+    that cannot stream (the nonlinear chain) yields one window.
     """
     scenario = _validated(scenario)
-    if scenario.data["model"] == "nonlinear":
-        yield 1.0, simulate(scenario)
-        return
     start = time.perf_counter()
-    for progress, part in _fast_windows(Prepared(scenario), chunk_points):
+    for progress, part in MODELS[scenario.data["model"]].stream(ScenarioInputs(scenario), chunk_points):
         part.compute_time_s = time.perf_counter() - start
         yield progress, part
-
-
-def _step_plan(prep: Prepared):
-    nodes = step_nodes(prep.t_out, prep.breaks, prep.max_step)
-    stage = prep.plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
-    switch_after = np.append(np.diff(stage), 0)
-    return nodes, stage, switch_after
-
-
-def _fast_windows(prep: Prepared, chunk_points: int | None):
-    nodes, stage, switch_after = _step_plan(prep)
-    t_out = prep.t_out
-    at = np.searchsorted(nodes, t_out)
-    nu = prep.tb.nu
-    s = prep.initial_state()
-    bounds = [0, len(t_out) - 1] if chunk_points is None else \
-        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
-    first = True
-    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
-        i0, i1 = at[a], at[b]
-        states = integrate_magnus(prep.tb, stage[i0:i1], prep.inputs, prep.zeta, s, nodes[i0 : i1 + 1],
-                                  switch_after[i0:i1])
-        s = states[-1]
-        rows = at[a + (0 if first else 1) : b + 1] - i0
-        times = t_out[a + (0 if first else 1) : b + 1]
-        first = False
-        yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
-
-
-def _reference(prep: Prepared, **solver) -> Result:
-    plan = prep.plan
-    edges = np.concatenate([[0.0], plan.switch_times, [prep.total]])
-    step = 1 if plan.operation == "extrude" else -1
-    segments = [(edges[i], edges[i + 1], plan.n_initial + step * i, step if i < len(edges) - 2 else 0)
-                for i in range(len(edges) - 1)]
-    states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out, **solver)
-    nu = prep.tb.nu
-    return outputs(prep, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
 
 
 def simulate_batch(scenarios) -> list:
@@ -195,50 +73,7 @@ def concat_results(parts: list[Result]) -> Result:
                   method=first.method, compute_time_s=parts[-1].compute_time_s, **joined)
 
 
-def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
-    """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment)."""
-    tb = prep.tb
-    n = prep.plan.stage(t_out)
-    inputs = prep.inputs(t_out, n)
-    omega, omega_dot, d, d_dot, d_ddot = inputs
-    qdd = modal_acceleration(tb, n, *inputs, prep.zeta, q, qd)
-    M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
-    x = np.einsum("tkj,tj->tk", tb.A[n - 1], q)
-    y = np.einsum("tkj,tj->tk", tb.B[n - 1], q)
-    beyond = np.arange(tb.n_max)[None, :] >= n[:, None]
-    x[beyond] = np.nan
-    y[beyond] = np.nan
-    length = prep.plan.kinematics(t_out)[0]
-    return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[:, 0], tip_y=y[:, 0],
-                  root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd, x_particles=x, y_particles=y, omega=omega,
-                  switch_times=prep.plan.switch_times, deployment_duration=prep.plan.t_end,
-                  link_length=prep.L, exit_offset=prep.r, model="linear", method=method)
-
-
 def spinning_frequencies(scenario: Scenario, length: float) -> dict:
-    """Natural frequencies of the chain at outside length ``length`` under the spin at t = 0.
-
-    All 2n modes of the chain, with the gyroscopic (G, Eq. 18) and centrifugal (K, Eq. 19) terms of
-    Eq. 26 at fixed length (d_dot = d_ddot = 0), no damping: the imaginary parts of the eigenvalues
-    of [[0, I], [-(K + Omega^2), -G]]. Returns {"n", "nonrotating", "spinning"} in rad/s.
-    """
-    L = scenario.chain["link_length_m"]
-    if not (np.isfinite(length) and L <= length <= 2000.0):
-        raise ValueError(f"--length: value {length!r} m is out of range (allowed {L:g} m <= length <= 2000 m)")
-    n = max(1, int(np.ceil(length / L - 1e-9)) - 1)
-    EI, EJ = scenario.bending_stiffness
-    tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, L, 2 * n, n)
-    omega, omega_dot = SpinHistory.from_spin(scenario.spin)(np.array([0.0]))
-    d = np.array([scenario.chain["exit_offset_m"] + length - n * L])
-    nn, zero = np.array([n]), np.zeros(1)
-    Kt, G, _ = system_matrices(tb, nn, omega, omega_dot, d, zero, zero, np.zeros(2 * n))
-    nu = 2 * n
-    A = np.zeros((2 * nu, 2 * nu))
-    A[:nu, nu:] = np.eye(nu)
-    A[nu:, :nu] = -Kt[0]
-    A[nu:, nu:] = -G[0]
-    lam = np.linalg.eigvals(A)
-    spinning = np.sort(np.abs(lam.imag[lam.imag > 1e-12]))
-    if spinning.size < nu:  # a mode driven unstable (real eigenvalues): report it as 0
-        spinning = np.concatenate([np.zeros(nu - spinning.size), spinning])
-    return {"n": n, "nonrotating": np.sort(tb.omega[n - 1]), "spinning": spinning}
+    """Natural frequencies at outside length ``length`` under the spin at t = 0, from the scenario's
+    model (the nonlinear chain linearised about the straight boom is the linear chain)."""
+    return MODELS[scenario.data["model"]].spinning_frequencies(scenario, length)

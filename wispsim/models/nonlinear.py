@@ -94,8 +94,12 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import eigh
 from scipy.linalg.lapack import dptsv
 
-from .chain import particle_masses, spring_moduli, stiffness_matrix
-from .result import Result
+from ..chain import particle_masses, spring_moduli, stiffness_matrix
+from ..inputs import ScenarioInputs
+from ..result import Result
+from ..scenario import Scenario
+from ..stages import ChainStages
+from . import chain as linear_chain
 
 RTOL = 1e-8  # for the scipy (reference) methods
 METHOD = "exponential"  # default: the exponential RK4 below; or any solve_ivp method ("Radau", "DOP853", ...)
@@ -591,10 +595,8 @@ class Model:
     def __init__(self, scenario, rtol: float = RTOL, method: str = METHOD, h_max: float = H_MAX_S,
                  tol: float = TOL, h_first: float = H_FIRST_S, linearisation: str = "modal",
                  linearised: bool = False):
-        from .simulate import Prepared
-
         self.scenario = scenario
-        self.prep = Prepared(scenario)
+        self.prep = ChainStages(ScenarioInputs(scenario))
         self.rtol = rtol
         self.method = method
         self.h_max = h_max
@@ -855,8 +857,6 @@ def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD, h_max
                        tol: float = TOL) -> Result:
     """Simulate ``scenario`` with the exact chain. Same Result fields as the linear model
     (q, qdot are empty (T, 0): there are no modal coordinates)."""
-    from .scenario import Scenario
-
     if not isinstance(scenario, Scenario):
         scenario = Scenario.from_dict(scenario)
     start = time.perf_counter()
@@ -867,3 +867,21 @@ def simulate_nonlinear(scenario, rtol: float = RTOL, method: str = METHOD, h_max
     result.solver_stats = {"method": method, "rhs_evaluations": model.n_rhs, "steps": model.n_steps,
                            "rejected_steps": model.n_rejected, "tol": tol if method == "exponential" else rtol}
     return result
+
+
+def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
+    """The model entry point for ``wispsim.simulate``: the exact chain with its default integrator."""
+    if method != "fast":
+        raise ValueError(f"method {method!r}: the nonlinear model has one entry method, 'fast' (its exponential "
+                         "integrator); use simulate_nonlinear for its solver options")
+    return simulate_nonlinear(inputs.scenario)
+
+
+def stream(inputs: ScenarioInputs, chunk_points: int):
+    """The nonlinear chain does not stream: one window with the whole run."""
+    yield 1.0, simulate(inputs)
+
+
+def spinning_frequencies(scenario: Scenario, length: float) -> dict:
+    """About the straight configuration the exact chain linearises to the paper's chain."""
+    return linear_chain.spinning_frequencies(scenario, length)

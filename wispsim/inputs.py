@@ -1,0 +1,50 @@
+"""What every model takes from a scenario: the base motion, the deployment, the output grid, the
+initial-state choice, the boom's properties (docs/model.md, "Substitute system" and "Deployment
+profiles"). Nothing here knows how a model discretises the boom."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .deployment import DeploymentPlan
+from .deployment import plan as deployment_plan
+from .motion import SpinHistory
+from .scenario import Scenario
+
+
+def output_times(total: float, dt: float) -> np.ndarray:
+    """Output grid 0, dt, 2 dt, ... with the end time appended when dt does not divide it."""
+    t = np.arange(0.0, total + 1e-9 * max(total, 1.0), dt)
+    if t[-1] < total - 1e-9 * max(total, 1.0):
+        t = np.append(t, total)
+    return t
+
+
+class ScenarioInputs:
+    """The scenario as time functions and constants in SI units, shared by all models."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.spin = SpinHistory.from_spin(scenario.spin)
+        self.deployment: DeploymentPlan = deployment_plan(scenario.deployment)
+        self.r = scenario.chain["exit_offset_m"]
+        self.rho = scenario.boom["mass_per_length_kg_m"]
+        self.EI, self.EJ = scenario.bending_stiffness
+        self.zeta = np.asarray(scenario.damping)
+        self.modes = scenario.chain["modes"]
+        self.initial_state = scenario.data["initial_state"]
+        self.total = self.deployment.t_end + scenario.deployment["hold_s"]
+        self.t_out = output_times(self.total, scenario.data["output"]["dt_s"])
+
+    def base_motion(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """omega(t), omega_dot(t) of B in N, components in b1 b2 b3 (Eq. 7), shape t.shape + (3,)."""
+        return self.spin(t)
+
+    def length(self, t):
+        """Outside length l(t), l_dot, l_ddot (Eqs. 34-35 or the smooth profile)."""
+        return self.deployment.kinematics(t)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Times where an input is not smooth (end of deployment, spin breakpoints)."""
+        return np.concatenate([[self.deployment.t_end], self.spin.breakpoints])

@@ -1,0 +1,9 @@
+"""The models, one module each, over the shared inputs (``wispsim.inputs``):
+
+- ``chain``: the paper's linear chain (Eqs. 1-32), the fast path;
+- ``nonlinear``: the exact large-deflection chain (docs/nonlinear.md), the check;
+- ``beam``: the continuous beam on its time-varying domain (docs/model.md, "The continuous beam").
+
+Each exposes ``simulate(inputs, method)``, ``stream(inputs, chunk_points)`` and
+``spinning_frequencies(scenario, length)``; ``wispsim.simulate`` picks one by ``scenario.model``.
+"""
