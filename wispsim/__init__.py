@@ -5,7 +5,8 @@ from .result import Result
 from .scenario import Scenario, ScenarioError
 from .simulate import SimulationError, concat_results, simulate, simulate_batch, simulate_stream, spinning_frequencies
 from .sweep import sweep
+from .limit import limit
 
 __all__ = ["simulate", "preset", "PRESETS", "Scenario", "ScenarioError", "SimulationError", "Result",
-           "simulate_stream", "simulate_batch", "concat_results", "spinning_frequencies", "sweep"]
+           "simulate_stream", "simulate_batch", "concat_results", "spinning_frequencies", "sweep", "limit"]
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Command line: ``wispsim run | scenario | modes | figures | sweep`` (also ``python -m wispsim``).
+"""Command line: ``wispsim run | scenario | modes | figures | sweep | limit`` (also ``python -m wispsim``).
 
 User errors (bad scenario, bad option) print one line naming the field and exit with status 2.
 """
@@ -93,6 +93,12 @@ def _cmd_sweep(args) -> int:
     return run_sweep_cli(args)
 
 
+def _cmd_limit(args) -> int:
+    from .sweep.cli import run_limit_cli
+
+    return run_limit_cli(load_scenario(args.scenario, args.set), args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="wispsim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -121,6 +127,20 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="start a LocalCluster with N workers")
     sw.add_argument("--resume", action="store_true", help="skip scenarios already in --out")
     sw.set_defaults(func=_cmd_sweep)
+    lm = sub.add_parser("limit", help="the limit of one field for requirements on the results (docs/sweeps.md)")
+    lm.add_argument("scenario", help=f"preset ({', '.join(PRESETS)}) or scenario JSON file")
+    lm.add_argument("--field", required=True, help="numeric scenario field (dotted) or spin.rate_deg_s, spin.tilt")
+    lm.add_argument("--between", nargs=2, type=float, required=True, metavar=("A", "B"), help="the range searched")
+    lm.add_argument("--require", action="append", required=True, metavar="REQ",
+                    help="e.g. root_moment_ratio<=0.5, peak_tip_deflection_m<=2, linear_valid (repeat for several)")
+    lm.add_argument("--scan", type=int, default=21, help="values run first over the range (default 21: 5 %% apart)")
+    lm.add_argument("--safe-end", choices=("auto", "low", "high"), default="auto",
+                    help="the end to search from (auto: the end that meets the requirements; low if both do)")
+    lm.add_argument("--json", help="write the answer as JSON")
+    lm.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    lm.add_argument("--workers", type=int, default=0, help="start a LocalCluster with N workers (default 0: in-process)")
+    lm.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field of the scenario")
+    lm.set_defaults(func=_cmd_limit)
     return p
 
 

@@ -1,4 +1,4 @@
-"""``wispsim sweep``: run a sweep spec from the command line with a progress bar."""
+"""``wispsim sweep`` and ``wispsim limit``: sweeps and limits from the command line."""
 
 from __future__ import annotations
 
@@ -56,3 +56,41 @@ def run_sweep_cli(args) -> int:
         return 1
     return 0
 
+
+
+def run_limit_cli(scenario, args) -> int:
+    """``wispsim limit NAME_OR_FILE --field F --between A B --require R [...] [--json OUT]``.
+
+    Exit status 0 for every answer (limit, all_safe, none_safe); bad requirements, fields or ranges
+    raise ScenarioError (the CLI prints one line per error, exit 2).
+    """
+    import json
+    from pathlib import Path
+
+    from ..limit import limit
+
+    if args.scheduler and args.workers:
+        raise ValueError("--scheduler and --workers: give one (an existing cluster, or a LocalCluster of N workers)")
+    res = limit(scenario, args.field, tuple(args.between), args.require, scan=args.scan, safe_end=args.safe_end,
+                workers=args.workers, scheduler=args.scheduler)
+    head = (f"{scenario.data['name']}: {res.field} over {res.between[0]:g}..{res.between[1]:g} with "
+            f"{', '.join(res.requirements)}")
+    print(head + f" (safe end: {res.safe_end}): {res.status}: {res.message}")
+    if res.status == "limit":
+        s = res.summary
+        print(f"  first unsafe {res.first_unsafe:.6g}: {'; '.join(res.failed)}")
+        print(f"  at the limit {res.limit:.6g}: peak M {s['peak_root_moment_Nm']:.4g} N m "
+              f"({100 * s['root_moment_ratio']:.1f} % of allowable), peak tip deflection "
+              f"{s['peak_tip_deflection_m']:.4g} m, link rotation {s['peak_link_rotation_rad']:.3g} rad"
+              f"{'' if s['linear_valid'] else ' (beyond linear validity)'}")
+    elif res.worst is not None:
+        w = res.worst
+        print(f"  worst value seen: {w['value']:.6g} ({w['requirement']}"
+              + (f", margin {100 * w['margin']:.1f} %" if w["margin"] is not None else "") + ")")
+        if res.status == "none_safe" and res.failed:
+            print(f"  at the safe end: {'; '.join(res.failed)}")
+    print(f"  scan: {res.scan['points']} values {res.scan['spacing']:.4g} apart, then bisection to "
+          f"{100 * res.tolerance:g} % of the range; {res.runs} runs")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res.to_dict(), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    return 0

@@ -46,7 +46,7 @@ RESULT_COLUMNS = METRIC_COLUMNS + ("linear_valid", "deployment_duration_s", "sta
 SPEC_KEYS = ("base", "set", "axes", "mode", "samples", "seed", "name", "description")
 AXIS_KEYS = ("field", "values", "range", "count", "scale")
 
-def _field_kind(dotted: str) -> str | None:
+def field_kind(dotted: str) -> str | None:
     """Kind of a scenario field by its dotted JSON name ("float", "int", ...); "pseudo"; or None."""
     if dotted in PSEUDO_FIELDS:
         return "pseudo"
@@ -212,7 +212,7 @@ def _parse_axis(i: int, raw, cap: int, mode: str, errors) -> Axis | None:
         if key not in AXIS_KEYS:
             errors.append((f"{where}.{key}", f"unknown key (known: {', '.join(AXIS_KEYS)})"))
     name = raw.get("field")
-    kind = _field_kind(name) if isinstance(name, str) else None
+    kind = field_kind(name) if isinstance(name, str) else None
     if not isinstance(name, str):
         errors.append((f"{where}.field", "missing: the scenario field by its dotted JSON name, e.g. deployment.duration_s"))
     elif kind is None:
@@ -296,7 +296,7 @@ def parse_spec(raw: Any, cap: int = MAX_SWEEP_ROWS, base_dir: str | os.PathLike 
     if not isinstance(sets, dict):
         errors.append(("set", f"expected an object of dotted-name overrides, got {type(sets).__name__}"))
     elif base is not None and sets:
-        bad = [k for k in sets if _field_kind(k) is None]
+        bad = [k for k in sets if field_kind(k) is None]
         if bad:
             errors.extend((f"set.{k}", f"unknown field (known: {', '.join(known_fields())})") for k in bad)
         else:
