@@ -1,0 +1,225 @@
+"""Kernels of the continuous beam (docs/model.md, "The continuous beam", Eqs. B1-B9).
+
+The deflections are x(s, t) = sum_k phi_k(xi) X_k(t), y = sum_k phi_k(xi) Y_k(t), xi = s / l(t),
+with phi_k the clamped-free eigenfunctions normalised to int_0^1 phi_k^2 dxi = 1. Modal
+coordinates are ordered x1, y1, x2, y2, ... (as the chain's). Every xi-integral the equations need
+is computed once per number of modes (``integrals``); the system matrices at many times are
+linear combinations of those constant matrices with scalar functions of time (``system``).
+All functions are vectorised over time: omega, omega_dot (N, 3); l, l_dot, l_ddot (N,).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+_GAUSS_POINTS = 160  # exact to round-off for 8 modes per plane (beta ~ 23.6): products oscillate < 8 periods
+
+
+def cantilever_betas(m: int) -> np.ndarray:
+    """Roots beta_k of cos(beta) cosh(beta) = -1 (Eq. B2), k = 1..m, by Newton on cos b + 1/cosh b."""
+    b = (np.arange(1, m + 1) - 0.5) * np.pi
+    for _ in range(30):
+        g = np.cos(b) + 1.0 / np.cosh(b)
+        dg = -np.sin(b) - np.tanh(b) / np.cosh(b)
+        b = b - g / dg
+    return b
+
+
+def eigenfunctions(beta: np.ndarray, xi: np.ndarray):
+    """phi_k(xi) and its first two xi-derivatives (Eq. B2), shapes (len(xi), m).
+
+    phi = cosh(b xi) - cos(b xi) - sigma (sinh(b xi) - sin(b xi)), sigma = (cosh b + cos b)/(sinh b + sin b),
+    evaluated without the cancellation of cosh - sigma sinh: that pair is
+    [(1 - sigma) e^{b xi} + (1 + sigma) e^{-b xi}] / 2 with (1 - sigma) e^{b} = c below.
+    """
+    b = beta[None, :]
+    x = np.asarray(xi, float)[:, None]
+    em = np.exp(-beta)
+    sigma = (1 + em**2 + 2 * np.cos(beta) * em) / (1 - em**2 + 2 * np.sin(beta) * em)
+    c = 2 * (np.sin(beta) - np.cos(beta) - em) / (1 - em**2 + 2 * np.sin(beta) * em)
+    grow, decay = c * np.exp(b * (x - 1)), (1 + sigma) * np.exp(-b * x)
+    cos, sin = np.cos(b * x), np.sin(b * x)
+    tip_up = np.where(np.arange(beta.size) % 2, -1.0, 1.0)  # phi_k(1) = (-1)^(k+1) 2 before: make it +2
+    phi = tip_up * (0.5 * (grow + decay) - cos + sigma * sin)
+    d1 = tip_up * b * (0.5 * (grow - decay) + sin + sigma * cos)
+    d2 = tip_up * b**2 * (0.5 * (grow + decay) + cos - sigma * sin)
+    return phi, d1, d2
+
+
+@dataclass(frozen=True)
+class BeamIntegrals:
+    """xi-integrals over 0..1 of the cantilever eigenfunctions, m per plane (Eqs. B4-B8), g = 1 - xi.
+
+    beta4: beta_k^4 = int phi_k''^2; I1 = int phi_k g phi_l'; I2 = int phi_k g (g phi_l')';
+    S1 = int g phi_k' phi_l'; S2 = int (1 - xi^2)/2 phi_k' phi_l'; m0 = int phi_k; m1 = int xi phi_k;
+    J1 = int xi g phi_l'; J2 = int xi g (g phi_l')'; curv0 = phi_k''(0) = +-2 beta_k^2 (phi_k(1) = 2).
+    """
+
+    m: int
+    beta: np.ndarray
+    beta4: np.ndarray
+    I1: np.ndarray
+    I2: np.ndarray
+    S1: np.ndarray
+    S2: np.ndarray
+    m0: np.ndarray
+    m1: np.ndarray
+    J1: np.ndarray
+    J2: np.ndarray
+    curv0: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def integrals(m: int) -> BeamIntegrals:
+    """All ``BeamIntegrals`` for m modes per plane, by Gauss-Legendre quadrature (computed once)."""
+    beta = cantilever_betas(m)
+    u, w = np.polynomial.legendre.leggauss(_GAUSS_POINTS)
+    xi, w = 0.5 * (u + 1), 0.5 * w
+    phi, d1, d2 = eigenfunctions(beta, xi)
+    g = (1 - xi)[:, None]
+    transport = g * d1  # g phi'
+    transport2 = g * (g * d2 - d1)  # g (g phi')'
+    wx = w[:, None]
+    return BeamIntegrals(
+        m=m, beta=beta, beta4=beta**4,
+        I1=phi.T @ (wx * transport), I2=phi.T @ (wx * transport2),
+        S1=d1.T @ (wx * g * d1), S2=d1.T @ (wx * 0.5 * (1 - xi[:, None] ** 2) * d1),
+        m0=w @ phi, m1=(w * xi) @ phi,
+        J1=(w * xi) @ transport, J2=(w * xi) @ transport2,
+        curv0=eigenfunctions(beta, np.zeros(1))[2][0])
+
+
+def _both_planes(block: np.ndarray, pattern) -> np.ndarray:
+    """An (m, m) plane matrix placed in the x1, y1, x2, ... ordering by a 2x2 plane pattern."""
+    return np.kron(block, np.asarray(pattern, float))
+
+
+@dataclass(frozen=True)
+class BeamMatrices:
+    """Constant nu x nu matrices and nu-vectors of Eq. B5 in the combined ordering."""
+
+    nu: int
+    beta: np.ndarray  # per plane (nu/2)
+    same: dict  # same-plane couplings: name -> kron(block, I2)
+    gyro: np.ndarray  # kron(I, [[0, -1], [1, 0]]): x-equation gets -Y, y-equation +X
+    gyro_I1: np.ndarray  # kron(I1, [[0, -1], [1, 0]])
+    sym_xy: np.ndarray  # kron(I, [[0, 1], [1, 0]])
+    ex: np.ndarray  # 1 on x rows
+    ey: np.ndarray
+    beta4: np.ndarray  # per coordinate
+    m0: np.ndarray  # per coordinate
+    m1: np.ndarray
+    J1: np.ndarray
+    J2: np.ndarray
+    curv0: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def matrices(nu: int) -> BeamMatrices:
+    """The constant matrices for nu modes (nu/2 per plane)."""
+    bi = integrals(nu // 2)
+    eye = np.eye(bi.m)
+    rep = lambda v: np.repeat(v, 2)  # noqa: E731  (per plane -> x1, y1, x2, y2, ...)
+    return BeamMatrices(
+        nu=nu, beta=bi.beta,
+        same={k: _both_planes(getattr(bi, k), np.eye(2)) for k in ("I1", "I2", "S1", "S2")},
+        gyro=_both_planes(eye, [[0, -1], [1, 0]]), gyro_I1=_both_planes(bi.I1, [[0, -1], [1, 0]]),
+        sym_xy=_both_planes(eye, [[0, 1], [1, 0]]),
+        ex=np.tile([1.0, 0.0], bi.m), ey=np.tile([0.0, 1.0], bi.m),
+        beta4=rep(bi.beta4), m0=rep(bi.m0), m1=rep(bi.m1), J1=rep(bi.J1), J2=rep(bi.J2), curv0=rep(bi.curv0))
+
+
+def modal_frequencies(mats: BeamMatrices, EI, EJ, rho, length) -> np.ndarray:
+    """Omega_j(t) of the non-rotating cantilever of length l(t) (Eq. B3): beta^2 sqrt(EI/(rho l^4)), (N, nu)."""
+    stiff = mats.ex * EI + mats.ey * EJ
+    return np.sqrt(mats.beta4 * stiff / rho) / np.asarray(length, float)[:, None] ** 2
+
+
+def axial_load(omega, length, l_ddot, r):
+    """Per unit mass of the beam, the zeroth-order axial acceleration a3 integrated (Eq. B4):
+    returns (c1, c2) with N(xi)/(rho l) = perp2 (r g + l (1 - xi^2)/2) - l_ddot g, i.e. the
+    geometric stiffness (1/(rho l^2)) int N phi' phi' = c1 S1 + c2 S2 with c1 = perp2 r/l - l_ddot/l,
+    c2 = perp2; perp2 = omega_1^2 + omega_2^2."""
+    perp2 = omega[:, 0] ** 2 + omega[:, 1] ** 2
+    return perp2 * r / length - l_ddot / length, perp2
+
+
+def system(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, EI, EJ, rho, zeta):
+    """Eq. B5 as q'' = -K q - D q' + f: K (N, nu, nu), D (N, nu, nu), f (N, nu).
+
+    D = 2 theta I1 + 2 w3 Gy + C,  C = diag(2 zeta Omega);
+    K = (theta_dot I1 + theta^2 I2) + 2 w3 theta Gy I1 + w3' Gy + w1 w2 Sxy - (w2^2 + w3^2) Ex - (w1^2 + w3^2) Ey
+        + c1 S1 + c2 S2 + diag(Omega^2) + C theta I1;
+    f_x = -[2 w2 l' m0 + (w2' + w1 w3)(r m0 + l m1)],  f_y = 2 w1 l' m0 + (w1' - w2 w3)(r m0 + l m1),
+    with theta = l'/l (the material moves axially at l', Eq. B1).
+    """
+    w1, w2, w3 = omega.T
+    wd1, wd2, wd3 = omega_dot.T
+    theta = l_dot / length
+    theta_dot = l_ddot / length - theta**2
+    Om = modal_frequencies(mats, EI, EJ, rho, length)
+    c = 2 * np.asarray(zeta, float) * Om
+    c1, c2 = axial_load(omega, length, l_ddot, r)
+    s = lambda a: a[:, None, None]  # noqa: E731
+    same = mats.same
+    K = (s(theta_dot) * same["I1"] + s(theta**2) * same["I2"] + s(2 * w3 * theta) * mats.gyro_I1
+         + s(wd3) * mats.gyro + s(w1 * w2) * mats.sym_xy + s(c1) * same["S1"] + s(c2) * same["S2"]
+         + c[:, :, None] * s(theta) * same["I1"])
+    idx = np.arange(mats.nu)
+    K[:, idx, idx] += Om**2 - (w2**2 + w3**2)[:, None] * mats.ex - (w1**2 + w3**2)[:, None] * mats.ey
+    D = s(2 * theta) * same["I1"] + s(2 * w3) * mats.gyro
+    D[:, idx, idx] += c
+    z = (r * mats.m0)[None, :] + length[:, None] * mats.m1[None, :]  # int phi Z dxi / 1, Z = r + l xi
+    fx = -(2 * (w2 * l_dot)[:, None] * mats.m0 + (wd2 + w1 * w3)[:, None] * z)
+    fy = 2 * (w1 * l_dot)[:, None] * mats.m0 + (wd1 - w2 * w3)[:, None] * z
+    f = mats.ex * fx + mats.ey * fy
+    return K, D, f
+
+
+def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, rho, q, qd, qdd):
+    """(M1, M2) about the exit R from the inertia loads along the beam (Eq. B9):
+    M = int_0^l (p - R) x rho a ds, to first order
+    M1 = rho l [l_ddot m0 - perp2 (r m0 + l m1)] . Y - rho l^2 int xi a2 dxi,
+    M2 = rho l^2 int xi a1 dxi - rho l [l_ddot m0 - perp2 (r m0 + l m1)] . X."""
+    w1, w2, w3 = omega.T
+    wd1, wd2, wd3 = omega_dot.T
+    theta = l_dot / length
+    theta_dot = l_ddot / length - theta**2
+    ex, ey = mats.ex, mats.ey
+    dot = lambda v, a: a @ v if v.ndim == 1 else np.einsum("nj,nj->n", v, a)  # noqa: E731
+
+    def lateral(weights_rows, sign_cross):
+        """int xi a_p dxi for the plane with rows ``weights_rows`` (ex or ey), first order in q."""
+        own = dot(mats.m1 * weights_rows, qdd) + 2 * theta * dot(mats.J1 * weights_rows, qd) \
+            + theta_dot * dot(mats.J1 * weights_rows, q) + theta**2 * dot(mats.J2 * weights_rows, q)
+        other = ey if weights_rows is ex else ex
+        cross = sign_cross * 2 * w3 * (dot(mats.m1 * other, qd) + theta * dot(mats.J1 * other, q))
+        return own + cross
+
+    perp2 = w1**2 + w2**2
+    a3w = l_ddot[:, None] * mats.m0 - perp2[:, None] * (r * mats.m0 + length[:, None] * mats.m1)
+    m1x, m1y = dot(mats.m1 * ex, q), dot(mats.m1 * ey, q)
+    int_a1 = lateral(ex, -1) + (w1 * w2 - wd3) * m1y - (w2**2 + w3**2) * m1x \
+        + w2 * l_dot + (wd2 + w1 * w3) * (r / 2 + length / 3)
+    int_a2 = lateral(ey, +1) + (wd3 + w1 * w2) * m1x - (w1**2 + w3**2) * m1y \
+        - w1 * l_dot + (w2 * w3 - wd1) * (r / 2 + length / 3)
+    M1 = rho * length * np.einsum("nj,nj->n", a3w * ey, q) - rho * length**2 * int_a2
+    M2 = rho * length**2 * int_a1 - rho * length * np.einsum("nj,nj->n", a3w * ex, q)
+    return M1, M2
+
+
+def elastic_root_moment(mats: BeamMatrices, length, EI, EJ, rho, zeta, q, qd, l_dot):
+    """The same moment from the modal sum (Eq. B10): (EJ y''(0), -EI x''(0)) plus the moment of the
+    modal damping forces, which the inertia-load moment contains. Converges slowly in nu; for
+    docs/model.md's convergence table only."""
+    Om = modal_frequencies(mats, EI, EJ, rho, length)
+    c = 2 * np.asarray(zeta, float) * Om
+    u = qd + (l_dot / length)[:, None] * np.einsum("ij,nj->ni", mats.same["I1"], q)  # modal material velocity
+    damp = rho * length[:, None] ** 2 * mats.m1 * c * u
+    curv = mats.curv0 / length[:, None] ** 2 * q
+    M1 = EJ * (curv * mats.ey).sum(1) + (damp * mats.ey).sum(1)
+    M2 = -EI * (curv * mats.ex).sum(1) - (damp * mats.ex).sum(1)
+    return M1, M2
