@@ -12,14 +12,17 @@ WORKDIR /src
 RUN python -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
 # requirements.lock holds the pins the project is tested with. The test-only pins (pytest, playwright,
-# hadolint, ...) listed in docker/lock-exclude.txt are filtered out; every other line installs as pinned.
+# hadolint, ...) and the optional extras (pyarrow: parquet output) listed in docker/lock-exclude.txt are
+# filtered out; every other line installs as pinned. The packages' own test suites (~110 MB) are removed.
 COPY requirements.lock docker/lock-exclude.txt ./
 RUN grep -v -i -E -f lock-exclude.txt requirements.lock > runtime.lock \
  && pip install --no-cache-dir --require-virtualenv -r runtime.lock
 COPY pyproject.toml README.md ./
 COPY wispsim/ wispsim/
 RUN pip install --no-cache-dir --require-virtualenv --no-deps . \
- && pip check
+ && pip check \
+ && find /opt/venv/lib -depth -type d -name tests -exec rm -rf {} + \
+ && python -c "import wispsim.cli, wispsim.login, dask.distributed, panel, holoviews"
 
 # ---- runtime stage: the venv, the app and its assets, the entrypoint; nothing else ---------------
 FROM ${PYTHON_IMAGE}
@@ -35,6 +38,7 @@ WORKDIR /opt/wispsim
 COPY app/ app/
 COPY assets/ assets/
 COPY docker/serve.sh docker/serve.sh
+COPY docker/login.html docker/logout.html docker/auth-error.html docker/
 
 # Defaults of every setting (docs/docker.md has the table); override with `docker run -e NAME=value`.
 ENV PATH=/opt/venv/bin:$PATH \
@@ -50,7 +54,9 @@ ENV PATH=/opt/venv/bin:$PATH \
     WISPSIM_WEBSOCKET_MAX_MESSAGE_BYTES=10485760 \
     WISPSIM_LIBRARY=/data/wispsim-library.sqlite3 \
     WISPSIM_CACHE=/data/cache \
-    WISPSIM_LOG_LEVEL=info
+    WISPSIM_LOG_LEVEL=info \
+    WISPSIM_AUTH=none \
+    WISPSIM_USERS_FILE=/run/secrets/wispsim-users
 
 USER 10001:10001
 VOLUME ["/data"]

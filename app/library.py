@@ -1,7 +1,11 @@
-"""Team library UI: save the current scenario with a name and note; list and load saved entries.
+"""Team library UI: save the current scenario with a name and note; list, load, rename, delete and
+restore entries.
 
-The store is ``library_store.LibraryStore`` (SQLite, shared by every session of the server). The
-list refreshes after a save and every few seconds when another session has saved something.
+The store is ``wispsim.library.LibraryStore`` (SQLite, shared by every session of the server). Each
+entry belongs to the user who saved it (the signed-in user, or "anonymous"); the store refuses a
+rename, delete or restore by anyone else, and the buttons are only enabled on one's own entries.
+Deleted entries go to the trash ("Show trash"), where their owner can restore them. The list
+refreshes after a change and every few seconds when another session has changed something.
 """
 
 from __future__ import annotations
@@ -13,15 +17,19 @@ import pandas as pd
 import panel as pn
 from panel.io.state import set_curdoc
 
-from library_store import LibraryError, LibraryStore  # a sibling module: app/ is on sys.path (main.py)
+from wispsim.library import ANONYMOUS, TRASH_DAYS, LibraryError, LibraryStore
 
-COLUMNS = ["id", "name", "note", "saved (UTC)", "peak M (N·m)", "% allowable", "peak tip (m)"]
+COLUMNS = ["id", "name", "note", "owner", "saved (UTC)", "peak M (N·m)", "% allowable", "peak tip (m)"]
 REFRESH_MS = 5000
 
 
-def _frame(rows: list[dict]) -> pd.DataFrame:
-    data = [{"id": r["id"], "name": r["name"], "note": r["note"],
-             "saved (UTC)": (r["created_utc"] or "").replace("T", " ").replace("+00:00", ""),
+def _utc(text: str | None) -> str:
+    return (text or "").replace("T", " ").replace("+00:00", "")
+
+
+def _frame(rows: list[dict], trash: bool = False) -> pd.DataFrame:
+    data = [{"id": r["id"], "name": r["name"], "note": r["note"], "owner": r["owner"],
+             "saved (UTC)": _utc(r["deleted_utc"] if trash else r["created_utc"]),
              "peak M (N·m)": r["peak_root_moment_Nm"],
              "% allowable": None if r["root_moment_ratio"] is None else 100 * r["root_moment_ratio"],
              "peak tip (m)": r["peak_tip_deflection_m"]} for r in rows]
@@ -29,9 +37,10 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
 
 
 class LibraryView:
-    def __init__(self, state, store: LibraryStore | None = None):
+    def __init__(self, state, store: LibraryStore | None = None, user: str | None = None):
         self.state = state
         self.store = store or LibraryStore()
+        self.user = user or ANONYMOUS
         self.name = pn.widgets.TextInput(label="Name", placeholder="e.g. fig1 at 2 deg/s", max_length=200,
                                          css_classes=["ws-lib-name"],
                                          sizing_mode="stretch_width")
@@ -43,12 +52,21 @@ class LibraryView:
         self.load_btn = pn.widgets.Button(label="Load selected", button_type="success", disabled=True,
                                           css_classes=["ws-lib-load"])
         self.refresh_btn = pn.widgets.Button(label="Refresh", button_type="default")
+        self.new_name = pn.widgets.TextInput(placeholder="new name", max_length=200, width=200,
+                                             css_classes=["ws-lib-new-name"])
+        self.rename_btn = pn.widgets.Button(label="Rename", disabled=True, css_classes=["ws-lib-rename"])
+        self.delete_btn = pn.widgets.Button(label="Delete", button_type="danger", disabled=True,
+                                            css_classes=["ws-lib-delete"])
+        self.restore_btn = pn.widgets.Button(label="Restore", button_type="warning", disabled=True, visible=False,
+                                             css_classes=["ws-lib-restore"])
+        self.trash_toggle = pn.widgets.Toggle(name="Show trash", value=False, css_classes=["ws-lib-trash"])
         self.status = pn.pane.Alert("", alert_type="light", visible=False, sizing_mode="stretch_width",
                                     css_classes=["ws-lib-status"])
         self.table = pn.widgets.Tabulator(
             _frame([]), show_index=False, selectable=1, disabled=True, height=330, sizing_mode="stretch_width",
             layout="fit_data_stretch", pagination=None, hidden_columns=["id"], css_classes=["ws-lib-table"],
             formatters={"name": {"type": "plaintext"}, "note": {"type": "plaintext"},  # escapes user text
+                        "owner": {"type": "plaintext"},
                         "peak M (N·m)": {"type": "money", "precision": 3, "symbol": ""},
                         "% allowable": {"type": "money", "precision": 1, "symbol": ""},
                         "peak tip (m)": {"type": "money", "precision": 4, "symbol": ""}},
@@ -56,14 +74,22 @@ class LibraryView:
         self.save_btn.on_click(self._save)
         self.load_btn.on_click(self._load)
         self.refresh_btn.on_click(lambda *_: self.refresh())
-        self.table.param.watch(lambda e: setattr(self.load_btn, "disabled", not e.new), "selection")
+        self.rename_btn.on_click(self._rename)
+        self.delete_btn.on_click(self._delete)
+        self.restore_btn.on_click(self._restore)
+        self.trash_toggle.param.watch(lambda *_: self.refresh(), "value")
+        self.table.param.watch(lambda *_: self._enable(), "selection")
         self._revision = None
         self.refresh()
         self.panel = pn.Column(
             pn.pane.Markdown("### Team library\nEveryone on this server shares these entries "
-                             f"(SQLite: `{self.store.path}`)."),
+                             f"(SQLite: `{self.store.path}`). You are **{html.escape(self.user)}**: you can "
+                             "rename and delete the entries you saved; deleted entries stay in the trash "
+                             f"for {TRASH_DAYS} days, where you can restore them."),
             pn.Row(pn.Column(self.name, self.note, pn.Row(self.save_btn), width=330),
-                   pn.Column(pn.Row(self.load_btn, self.refresh_btn), self.table, sizing_mode="stretch_width"),
+                   pn.Column(pn.Row(self.load_btn, self.refresh_btn, self.trash_toggle),
+                             pn.Row(self.new_name, self.rename_btn, self.delete_btn, self.restore_btn),
+                             self.table, sizing_mode="stretch_width"),
                    sizing_mode="stretch_width"),
             self.status, sizing_mode="stretch_width",
         )
@@ -97,13 +123,55 @@ class LibraryView:
         self.status.object, self.status.alert_type, self.status.visible = html.escape(text), kind, bool(text)
 
     def refresh(self):
+        trash = self.trash_toggle.value
         try:
-            rows = self.store.list()
+            rows = self.store.list(trash=trash)
             self._revision = self.store.revision()
         except LibraryError as exc:
             self._say(str(exc), "danger")
             return
-        self.table.value = _frame(rows)
+        self.table.value = _frame(rows, trash)
+        self.table.titles = {"saved (UTC)": "deleted (UTC)" if trash else "saved (UTC)"}
+        self._enable()
+
+    def _selected(self) -> tuple[int, str] | None:
+        sel = self.table.selection
+        if not sel or sel[0] >= len(self.table.value):
+            return None
+        row = self.table.value.iloc[sel[0]]
+        return int(row["id"]), str(row["owner"])
+
+    def _enable(self):
+        trash, picked = self.trash_toggle.value, self._selected()
+        mine = picked is not None and picked[1] == self.user
+        self.load_btn.disabled = trash or picked is None
+        self.rename_btn.disabled = trash or not mine
+        self.delete_btn.disabled = trash or not mine
+        self.restore_btn.disabled = not (trash and mine)
+        self.restore_btn.visible = trash
+        self.save_btn.disabled = trash
+
+    async def _change(self, verb: str, call, *args):
+        picked = self._selected()
+        if picked is None:
+            return
+        try:
+            await asyncio.to_thread(call, picked[0], *args, self.user)
+        except LibraryError as exc:
+            self._say(f"Not {verb}: {exc}", "danger")
+            return
+        self._say(f"Entry {picked[0]} {verb}.")
+        self.new_name.value = ""
+        self.refresh()
+
+    async def _rename(self, *_):
+        await self._change("renamed", self.store.rename, self.new_name.value)
+
+    async def _delete(self, *_):
+        await self._change("moved to the trash", self.store.delete)
+
+    async def _restore(self, *_):
+        await self._change("restored", self.store.restore)
 
     async def _save(self, *_):
         st = self.state
@@ -112,7 +180,7 @@ class LibraryView:
             return
         try:
             entry = await asyncio.to_thread(self.store.save, self.name.value, self.note.value, st.scenario,
-                                            st.result.summary)
+                                            st.result.summary, self.user)
         except LibraryError as exc:
             self._say(f"Not saved: {exc}", "danger")
             return
@@ -121,11 +189,10 @@ class LibraryView:
         self.refresh()
 
     async def _load(self, *_):
-        sel = self.table.selection
-        if not sel:
+        picked = self._selected()
+        if picked is None:
             return
-        df = self.table.value
-        entry_id = int(df.iloc[sel[0]]["id"])
+        entry_id = picked[0]
         try:
             meta, scn = await asyncio.to_thread(self.store.load, entry_id)
         except LibraryError as exc:

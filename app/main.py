@@ -23,9 +23,9 @@ if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported 
     sys.path.insert(0, str(HERE))
 
 import wispsim  # noqa: E402
+from wispsim.library import LibraryStore, default_path  # noqa: E402
 from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
-from library_store import LibraryStore, default_path  # noqa: E402
 import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
@@ -79,6 +79,14 @@ class OfflineTemplate(pn.template.VanillaTemplate):
     layout) took 0.3-0.5 s with it against 0.06-0.13 s with the native design, profiled in Chromium."""
 
     _resources = {"css": {}}
+
+
+def _signed_in(user: str) -> pn.pane.HTML:
+    """Header: who is signed in (Panel's sign-in, docker/serve.sh) and the way out. "logout" is
+    relative to the page, so it is Panel's /logout also under a --prefix."""
+    return pn.pane.HTML(f'<span class="ws-user">Signed in as <b>{html.escape(user)}</b> · '
+                        '<a href="logout" style="color: inherit">Sign out</a></span>',
+                        styles={"color": "white", "margin-left": "auto"}, css_classes=["ws-user"])
 
 
 def _set_widget_value(widget, v):
@@ -389,7 +397,7 @@ def create_app():
 
     # ---- library --------------------------------------------------------------------------------
     # relative paths are relative to the directory holding app/ (where `panel serve app` runs)
-    library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)))
+    library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)), user=pn.state.user)
 
     # ---- layout ---------------------------------------------------------------------------------
     files_card = pn.Card(dl_csv, dl_json, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
@@ -424,6 +432,7 @@ def create_app():
         # one root per area: Bokeh re-walks every model of the document for each root it adds
         sidebar=[pn.Column(*controls.sidebar(), files_card, sizing_mode="stretch_width", margin=0)],
         main=[pn.Column(banner, tabs, sizing_mode="stretch_width", margin=0)],
+        header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
 
     on_message()

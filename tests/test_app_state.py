@@ -1,4 +1,4 @@
-"""Unit tests of the dashboard's state (app/state.py) and library store, without a browser or panel."""
+"""Unit tests of the dashboard's state (app/state.py), without a browser or panel (the library store: test_library.py)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,7 @@ import asyncio
 import json
 import math
 import pathlib
-import sqlite3
 import sys
-import threading
 
 import numpy as np
 import pytest
@@ -18,7 +16,6 @@ import wispsim
 APP = pathlib.Path(__file__).resolve().parents[1] / "app"
 sys.path.insert(0, str(APP))
 
-import library_store  # noqa: E402
 import state as app_state  # noqa: E402
 from state import AppState, field_to_param  # noqa: E402
 
@@ -32,7 +29,7 @@ def st():
 
 def test_state_module_does_not_import_panel():
     import subprocess
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import state, library_store; "
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import state; "
             "print('panel' in sys.modules, 'bokeh' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code, str(APP)], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
@@ -280,75 +277,3 @@ def test_sessions_are_independent():
     b.run_sync()
     a.omega1_deg_s = 2.0
     assert b.omega1_deg_s == pytest.approx(1.0) and b.scenario == wispsim.preset("fig1")
-
-
-# ---- library store --------------------------------------------------------------------------------
-def test_library_env_path(tmp_path, monkeypatch):
-    monkeypatch.setenv("WISPSIM_LIBRARY", str(tmp_path / "lib.sqlite3"))
-    assert library_store.LibraryStore().path == str(tmp_path / "lib.sqlite3")
-    monkeypatch.delenv("WISPSIM_LIBRARY")
-    assert library_store.LibraryStore().path == "./wispsim-library.sqlite3"
-
-
-def test_library_save_list_load(tmp_path, st):
-    store = library_store.LibraryStore(str(tmp_path / "lib.sqlite3"))
-    i = store.save("fig1 baseline", "the paper's case", st.scenario, st.result.summary)
-    rows = store.list()
-    assert rows[0]["id"] == i and rows[0]["name"] == "fig1 baseline" and rows[0]["note"] == "the paper's case"
-    assert rows[0]["peak_root_moment_Nm"] == st.result.summary["peak_root_moment_Nm"]
-    assert rows[0]["peak_tip_deflection_m"] == st.result.summary["peak_tip_deflection_m"]
-    meta, scn = store.load(i)
-    assert scn == st.scenario and meta["name"] == "fig1 baseline"
-    with sqlite3.connect(store.path) as con:
-        assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-    with pytest.raises(library_store.LibraryError):
-        store.save("  ", "", st.scenario)
-    with pytest.raises(library_store.LibraryError):
-        store.load(12345)
-
-
-def test_library_concurrent_saves_lose_nothing(tmp_path):
-    path = str(tmp_path / "lib.sqlite3")
-    scn = wispsim.preset("fig1")
-    errors = []
-
-    def writer(k):
-        store = library_store.LibraryStore(path)  # each thread its own store, like separate sessions
-        try:
-            for j in range(25):
-                store.save(f"w{k}-{j}", "", scn, {"peak_root_moment_Nm": float(j)})
-        except Exception as exc:  # pragma: no cover
-            errors.append(exc)
-
-    threads = [threading.Thread(target=writer, args=(k,)) for k in range(8)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not errors
-    names = {r["name"] for r in library_store.LibraryStore(path).list(limit=1000)}
-    assert names == {f"w{k}-{j}" for k in range(8) for j in range(25)}
-
-
-def test_library_rejects_tampered_entry(tmp_path, st):
-    store = library_store.LibraryStore(str(tmp_path / "lib.sqlite3"))
-    i = store.save("x", "", st.scenario, st.result.summary)
-    with sqlite3.connect(store.path) as con:
-        con.execute("UPDATE entries SET scenario_json = ? WHERE id = ?", (json.dumps({"spin": 1}), i))
-    with pytest.raises(library_store.LibraryError, match="no longer validates"):
-        store.load(i)
-
-
-def test_library_unwritable_path_is_a_clear_error(st):
-    store = library_store.LibraryStore("/nonexistent-dir/x/lib.sqlite3")
-    with pytest.raises(library_store.LibraryError, match="cannot open|database"):
-        store.save("a", "", st.scenario)
-
-
-def test_library_relative_path_is_resolved_against_the_base(tmp_path, monkeypatch):
-    monkeypatch.delenv("WISPSIM_LIBRARY", raising=False)
-    assert library_store.default_path(base=tmp_path) == str(tmp_path / "wispsim-library.sqlite3")
-    monkeypatch.setenv("WISPSIM_LIBRARY", "data/lib.sqlite3")
-    assert library_store.default_path(base=tmp_path) == str(tmp_path / "data" / "lib.sqlite3")
-    monkeypatch.setenv("WISPSIM_LIBRARY", "/abs/lib.sqlite3")
-    assert library_store.default_path(base=tmp_path) == "/abs/lib.sqlite3"

@@ -99,6 +99,49 @@ def _cmd_limit(args) -> int:
     return run_limit_cli(load_scenario(args.scenario, args.set), args)
 
 
+def _cmd_library(args) -> int:
+    from .library import LibraryError, LibraryStore
+
+    store = LibraryStore(args.library)
+    try:
+        if args.action == "export":
+            text = json.dumps(store.export(), indent=1, ensure_ascii=False) + "\n"
+            if args.out in (None, "-"):
+                sys.stdout.write(text)
+            else:
+                Path(args.out).write_text(text, encoding="utf-8")
+                print(f"{len(store.export()['entries'])} entries -> {args.out}", file=sys.stderr)
+            return 0
+        try:
+            data = json.loads(Path(args.file).read_bytes())
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"{args.file}: not valid JSON ({exc})") from None
+        added, skipped = store.import_(data)
+        print(f"{args.file}: {added} added, {skipped} already there -> {store.path}")
+        return 0
+    except LibraryError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _cmd_add_user(args) -> int:
+    import getpass
+
+    from .users import UsersFileError, add_user
+
+    if sys.stdin.isatty():
+        password = getpass.getpass(f"password for {args.name}: ")
+        if getpass.getpass("again: ") != password:
+            raise UsageError("the two passwords differ")
+    else:
+        password = sys.stdin.readline().rstrip("\r\n")
+    try:
+        new = add_user(args.users_file, args.name, password)
+    except UsersFileError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"{'added' if new else 'changed the password of'} {args.name} in {args.users_file}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="wispsim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -127,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="start a LocalCluster with N workers")
     sw.add_argument("--resume", action="store_true", help="skip scenarios already in --out")
     sw.set_defaults(func=_cmd_sweep)
+    lib = sub.add_parser("library", help="export or import the team library as JSON (backup)")
+    lib_sub = lib.add_subparsers(dest="action", required=True)
+    ex = lib_sub.add_parser("export", help="write the whole library (trash included) as JSON")
+    ex.add_argument("--out", help="JSON file (default: standard output)")
+    im = lib_sub.add_parser("import", help="add the entries of an export; entries already there are skipped")
+    im.add_argument("file", help="JSON file written by `wispsim library export`")
+    for q in (ex, im):
+        q.add_argument("--library", help="SQLite file (default: $WISPSIM_LIBRARY or ./wispsim-library.sqlite3)")
+    lib.set_defaults(func=_cmd_library)
+    au = sub.add_parser("add-user", help="add a sign-in user (or change the password); password read from stdin")
+    au.add_argument("users_file", metavar="USERS_FILE", help="the file WISPSIM_USERS_FILE names (created if missing)")
+    au.add_argument("name", metavar="NAME")
+    au.set_defaults(func=_cmd_add_user)
     lm = sub.add_parser("limit", help="the limit of one field for requirements on the results (docs/sweeps.md)")
     lm.add_argument("scenario", help=f"preset ({', '.join(PRESETS)}) or scenario JSON file")
     lm.add_argument("--field", required=True, help="numeric scenario field (dotted) or spin.rate_deg_s, spin.tilt")

@@ -148,6 +148,11 @@ def open_sink(out, spec: SweepSpec, resume: bool):
     if path.suffix == ".csv":
         sink = CsvSink(path, spec)
     elif path.suffix == ".parquet":
+        try:
+            import pyarrow  # noqa: F401  (optional: the "parquet" extra; the Docker image leaves it out)
+        except ImportError:
+            raise ValueError(f"--out {str(path)!r}: parquet output needs pyarrow, which is not installed "
+                             "(pip install 'wispsim[parquet]'); or write a .csv") from None
         sink = ParquetSink(path, spec)
     else:
         raise ValueError(f"--out {str(path)!r}: must end with .csv or .parquet")
