@@ -43,6 +43,11 @@ class Result:
     method: str = "fast"
     compute_time_s: float = 0.0
     notes: list = field(default_factory=list)
+    # The continuous beam (model "continuum"): its shape samples are spaced l(t)/n, not L, and its
+    # validity measure is the beam's largest slope (docs/model.md, "The continuous beam").
+    sample_spacing: np.ndarray | None = None  # (T,) m
+    slope: np.ndarray | None = None  # (T,) rad
+    summary_extra: dict = field(default_factory=dict)  # added to the summary (a chain's beam comparison)
 
     @cached_property
     def root_moment(self) -> np.ndarray:
@@ -51,7 +56,10 @@ class Result:
 
     @cached_property
     def link_rotation(self) -> np.ndarray:
-        """Largest link angle to b3 at each time, rad: max_k atan(|(x_k, y_k) - (x_{k+1}, y_{k+1})| / L)."""
+        """Largest link angle to b3 at each time, rad: max_k atan(|(x_k, y_k) - (x_{k+1}, y_{k+1})| / L);
+        for the beam its largest slope atan(|(x', y')|)."""
+        if self.slope is not None:
+            return self.slope
         x = np.nan_to_num(self.x_particles)
         y = np.nan_to_num(self.y_particles)
         dx = x - np.concatenate([x[:, 1:], np.zeros((len(x), 1))], axis=1)
@@ -61,13 +69,14 @@ class Result:
     def shape(self, i: int) -> np.ndarray:
         """Positions (n+2, 3) of P_1..P_{n+2} in b1 b2 b3 at output i; z from the exact link constraint."""
         n = int(self.n_links[i])
+        spacing = self.link_length if self.sample_spacing is None else float(self.sample_spacing[i])
         x = np.concatenate([self.x_particles[i, :n], [0.0, 0.0]])
         y = np.concatenate([self.y_particles[i, :n], [0.0, 0.0]])
         z = np.empty(n + 2)
         z[n] = self.d[i]
-        z[n + 1] = self.d[i] - self.link_length
+        z[n + 1] = self.d[i] - spacing
         for k in range(n - 1, -1, -1):
-            gap = self.link_length**2 - (x[k] - x[k + 1]) ** 2 - (y[k] - y[k + 1]) ** 2
+            gap = spacing**2 - (x[k] - x[k + 1]) ** 2 - (y[k] - y[k + 1]) ** 2
             z[k] = z[k + 1] + np.sqrt(max(gap, 0.0))
         return np.column_stack([x, y, z])
 
@@ -91,6 +100,9 @@ class Result:
         if pr > LINEAR_VALIDITY_ROTATION_RAD and self.model == "linear":
             flags.append(f"largest link rotation {pr:.3g} rad at t = {trot:.1f} s is beyond the linear model's "
                          f"validity ({LINEAR_VALIDITY_ROTATION_RAD} rad): check with model = nonlinear")
+        if pr > LINEAR_VALIDITY_ROTATION_RAD and self.model == "continuum":
+            flags.append(f"largest slope of the beam {pr:.3g} rad at t = {trot:.1f} s is beyond the linear "
+                         f"theory's validity ({LINEAR_VALIDITY_ROTATION_RAD} rad): check with model = nonlinear")
         if len(self.switch_times) and self.model == "linear" and self.method in ("fast", "reference"):
             near = np.min(np.abs(self.switch_times[:, None] - tm)) if len(self.switch_times) else np.inf
             if near <= 2 * float(self.scenario.data["output"]["dt_s"]):
@@ -105,7 +117,7 @@ class Result:
             "root_moment_ratio": pm / allowable,
             "peak_link_rotation_rad": pr, "peak_link_rotation_time_s": trot,
             "linear_validity_limit_rad": LINEAR_VALIDITY_ROTATION_RAD,
-            "linear_valid": bool(pr <= LINEAR_VALIDITY_ROTATION_RAD or self.model != "linear"),
+            "linear_valid": bool(pr <= LINEAR_VALIDITY_ROTATION_RAD or self.model == "nonlinear"),
             "deployment_duration_s": self.deployment_duration,
             "simulated_time_s": float(self.t[-1]),
             "final_length_m": float(self.length[-1]),
@@ -113,7 +125,18 @@ class Result:
             "model": self.model, "method": self.method,
             "compute_time_s": self.compute_time_s,
             "flags": flags + list(self.notes),
+            **self.summary_extra,
+            **self._discretization_error(ptip, pm),
         }
+
+    def _discretization_error(self, ptip: float, pm: float) -> dict:
+        """chain / beam - 1 on the peaks, when the continuous beam's peaks on this scenario are known."""
+        beam_tip = self.summary_extra.get("beam_peak_tip_deflection_m")
+        beam_m = self.summary_extra.get("beam_peak_root_moment_Nm")
+        if beam_tip is None or beam_m is None:
+            return {}
+        ratio = lambda a, b: a / b - 1 if b > 0 else float("nan")  # noqa: E731
+        return {"discretization_error": {"tip_deflection": ratio(ptip, beam_tip), "root_moment": ratio(pm, beam_m)}}
 
     def table(self) -> dict[str, np.ndarray]:
         return {"t_s": self.t, "length_m": self.length, "n_links": self.n_links, "tip_x_m": self.tip_x,

@@ -59,8 +59,10 @@ FIELDS: dict[str, dict[str, Field]] = {
     "": {
         "name": Field("str", "custom", doc="Short name of the scenario."),
         "description": Field("str", "", doc="Free text shown with the scenario."),
-        "model": Field("choice", "linear", choices=("linear", "nonlinear"),
-                       doc="linear: the paper's modal model (Eqs. 8-32). nonlinear: exact chain kinematics."),
+        "model": Field("choice", "linear", choices=("linear", "nonlinear", "continuum"),
+                       doc="linear: the paper's modal model (Eqs. 8-32). nonlinear: exact chain kinematics. "
+                           "continuum: the Euler-Bernoulli beam itself, nu assumed modes, no links "
+                           "(docs/model.md, 'The continuous beam'; chain.link_length_m is not used)."),
         "initial_state": Field("choice", "rest_undeformed", choices=("rest_undeformed", "steady_spin"),
                                doc="rest_undeformed: straight and at rest in B. steady_spin: at rest in the "
                                    "static equilibrium of the first stage under the spin at t = 0."),
@@ -354,15 +356,16 @@ def _cross_field_rules(s: dict, errors: list) -> None:
         _check_spin_table(spin, errors)  # stored tables are checked even when unused: nothing invalid is kept
     if errors:
         return
+    beam = s["model"] == "continuum"  # no links: the chain's link-length and mode-count rules do not apply
     try:
-        p = plan(dep, chain["link_length_m"])
+        p = plan(dep, None if beam else chain["link_length_m"])
     except DeploymentError as exc:
         errors.append((exc.field, str(exc)))
         return
-    if p.n_max > MAX_LINKS:
+    if not beam and p.n_max > MAX_LINKS:
         errors.append(("chain.link_length_m", f"value {chain['link_length_m']} m needs {p.n_max} links at "
                        f"{p.max_length:g} m (allowed at most {MAX_LINKS}); use a longer link"))
-    if chain["modes"] > 2 * p.n_min:
+    if not beam and chain["modes"] > 2 * p.n_min:
         errors.append(("chain.modes", f"value {chain['modes']} is more than the {2 * p.n_min} modes the chain has "
                        f"at its shortest stage (n = {p.n_min} links at {p.min_length:g} m with L = "
                        f"{chain['link_length_m']:g} m); allowed 2..{2 * p.n_min}"))
@@ -409,6 +412,7 @@ def scenario_docs_markdown() -> str:
             allowed = " / ".join(spec.choices) if spec.choices else _fmt_range(spec)
             lines.append(f"| `{dotted}` | {spec.unit} | `{json.dumps(spec.default)}` | {allowed} | {spec.doc} |")
     lines += ["", "Cross-field rules: see `_cross_field_rules` (final length reachable with the chosen "
-              "profile, modes <= 2 n at the shortest stage, L <= initial length, caps on links, time and "
+              "profile; for the chains only: modes <= 2 n at the shortest stage, L <= initial length, cap on links; "
+              "caps on time and "
               f"output points: n* <= {MAX_LINKS}, time <= {MAX_SIM_TIME_S:g} s, points <= {MAX_OUTPUT_POINTS})."]
     return "\n".join(lines) + "\n"

@@ -1,0 +1,230 @@
+"""The continuous beam: the Euler-Bernoulli boom on 0 <= s <= l(t) outside the exit, its material
+moving axially at l_dot, nu assumed modes in xi = s/l (docs/model.md, "The continuous beam",
+Eqs. B1-B10; kernels in ``wispsim.beam_modes``).
+
+One smooth linear time-varying system (Eq. B5) of size 2 nu + 1 over the whole run (no stages),
+integrated with the chain's fourth-order Magnus steps (``wispsim.integrate``)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..beam_modes import eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system
+from ..inputs import ScenarioInputs
+from ..integrate import FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, step_exponentials, step_nodes
+from ..motion import SpinHistory
+from ..result import Result
+from ..scenario import MAX_LENGTH_M, Scenario
+
+# Deflected shape for the 3D view and the slope (validity) check: points along the beam at
+# xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
+SHAPE_SAMPLES = 32
+# Same step rules as the chain's fast path (wispsim/models/chain.py): the Magnus step follows the
+# inputs' timescale and at most 40 rad of phase of the fastest kept mode per step.
+STEPS_PER_TIMESCALE = 150.0
+MAX_PHASE_PER_STEP_RAD = 40.0
+
+
+class Prepared:
+    """A scenario's inputs as the beam's time functions and constant matrices."""
+
+    def __init__(self, inputs: ScenarioInputs):
+        self.base = inputs
+        self.scenario = inputs.scenario
+        self.plan = inputs.deployment
+        self.nu = inputs.modes
+        self.mats = matrices(self.nu)
+        self.r, self.rho, self.EI, self.EJ = inputs.r, inputs.rho, inputs.EI, inputs.EJ
+        self.zeta = inputs.zeta
+        self.t_out = inputs.t_out
+        self.breaks = inputs.breakpoints
+        om_max = float(modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.array([self.plan.min_length])).max())
+        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
+                            MAX_PHASE_PER_STEP_RAD / max(om_max, 1e-12))
+        xi = 1.0 - np.arange(SHAPE_SAMPLES) / SHAPE_SAMPLES
+        self.phi_samples, self.dphi_samples, _ = eigenfunctions(self.mats.beta, xi)
+
+    def input_timescale(self) -> float:
+        """Shortest time over which omega(t) or l(t) change shape (as the chain's)."""
+        spin, plan = self.base.spin, self.plan
+        scales = [np.inf]
+        if spin.kind == "spinup":
+            scales.append(spin.rise_time)
+        elif spin.kind == "table":
+            scales.append(np.diff(spin.table_t).min())
+        if plan.operation != "fixed":
+            scales.append(plan.t_end if plan.profile == "smooth" else plan.t_max)
+        return float(min(scales))
+
+    def time_functions(self, t):
+        """omega, omega_dot (N, 3), l, l_dot, l_ddot (N,) at times t."""
+        omega, omega_dot = self.base.base_motion(t)
+        return (omega, omega_dot) + tuple(self.base.length(t))
+
+    def system(self, t, steady=False):
+        """K, D, f of Eq. B5 at times t; ``steady``: the spin at t held (omega_dot = l_dot = l_ddot = 0)."""
+        omega, omega_dot, length, l_dot, l_ddot = self.time_functions(t)
+        if steady:
+            omega_dot, l_dot, l_ddot = np.zeros_like(omega_dot), np.zeros_like(l_dot), np.zeros_like(l_ddot)
+        return system(self.mats, omega, omega_dot, length, l_dot, l_ddot, self.r, self.EI, self.EJ, self.rho,
+                      self.zeta)
+
+    def augmented(self, t) -> np.ndarray:
+        """A(t) of s' = A s, s = [q, q', 1] (as ``wispsim.integrate.augmented_matrices``)."""
+        K, D, f = self.system(t)
+        nu = self.nu
+        A = np.zeros((len(t), 2 * nu + 1, 2 * nu + 1))
+        A[:, :nu, nu : 2 * nu] = np.eye(nu)
+        A[:, nu : 2 * nu, :nu] = -K
+        A[:, nu : 2 * nu, nu : 2 * nu] = -D
+        A[:, nu : 2 * nu, 2 * nu] = f
+        return A
+
+    def initial_state(self) -> np.ndarray:
+        nu = self.nu
+        s0 = np.zeros(2 * nu + 1)
+        s0[-1] = 1.0
+        if self.base.initial_state == "steady_spin":
+            # Static equilibrium of Eq. B5 under the spin at t = 0, held steady.
+            K, _, f = self.system(np.zeros(1), steady=True)
+            try:
+                s0[:nu] = np.linalg.solve(K[0], f[0])
+            except np.linalg.LinAlgError:
+                raise SimulationError("no steady-spin equilibrium at t = 0 (the spun beam is singular); "
+                                      "use initial_state = rest_undeformed") from None
+        return s0
+
+
+def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
+    """The beam on a scenario. ``method``: "fast" (Magnus) or "reference" (DOP853, rtol 1e-10)."""
+    prep = Prepared(inputs)
+    if method == "fast":
+        (_, result), = fast_windows(prep, None)
+        return result
+    if method == "reference":
+        return reference(prep)
+    raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
+
+
+def stream(inputs: ScenarioInputs, chunk_points: int):
+    """Fast path in windows of ``chunk_points`` outputs: yields (progress 0..1, Result window)."""
+    yield from fast_windows(Prepared(inputs), chunk_points)
+
+
+def _propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    s = s0
+    out = [s0]
+    for Ei in E:
+        s = Ei @ s
+        out.append(s)
+    return np.array(out)
+
+
+def fast_windows(prep: Prepared, chunk_points: int | None):
+    t_out = prep.t_out
+    nodes = step_nodes(t_out, prep.breaks, prep.max_step)
+    at = np.searchsorted(nodes, t_out)
+    nu = prep.nu
+    s = prep.initial_state()
+    bounds = [0, len(t_out) - 1] if chunk_points is None else \
+        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
+    first = True
+    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
+        i0, i1 = at[a], at[b]
+        seg = nodes[i0 : i1 + 1]
+        h = np.diff(seg)
+        E = step_exponentials(prep.augmented(seg[:-1] + GAUSS[0] * h), prep.augmented(seg[:-1] + GAUSS[1] * h), h)
+        states = _propagate(E, s)
+        if not np.all(np.isfinite(states)):
+            bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+            raise DivergenceError(f"non-finite state at t = {seg[bad]:.6g} s")
+        s = states[-1]
+        rows = at[a + (0 if first else 1) : b + 1] - i0
+        times = t_out[a + (0 if first else 1) : b + 1]
+        first = False
+        yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
+
+
+def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:
+    """Eq. B5 by scipy's DOP853 at rtol 1e-10 between input breakpoints (the check of the fast path)."""
+    nu, t_out = prep.nu, prep.t_out
+
+    def rhs(t, x):
+        K, D, f = prep.system(np.array([t]))
+        return np.concatenate([x[nu:], f[0] - K[0] @ x[:nu] - D[0] @ x[nu:]])
+
+    cuts = np.unique(np.concatenate([[0.0, t_out[-1]], prep.breaks[(prep.breaks > 0) & (prep.breaks < t_out[-1])]]))
+    y = prep.initial_state()[: 2 * nu]
+    out = np.empty((len(t_out), 2 * nu))
+    for ta, tb in zip(cuts[:-1], cuts[1:]):
+        mask = (t_out >= ta) & (t_out <= tb)
+        eval_t = np.union1d(t_out[mask], [tb])
+        sol = solve_ivp(rhs, (ta, tb), y, method=method, rtol=rtol, atol=atol, t_eval=eval_t)
+        if sol.status != 0 or not np.all(np.isfinite(sol.y)):
+            raise DivergenceError(f"reference integration failed ({ta:.6g}..{tb:.6g} s): {sol.message}")
+        out[mask] = sol.y.T[np.searchsorted(eval_t, t_out[mask])]
+        y = sol.y[:, -1]
+    return outputs(prep, t_out, out[:, :nu], out[:, nu:], "reference")
+
+
+def modal_acceleration(prep: Prepared, t, q, qd) -> np.ndarray:
+    K, D, f = prep.system(t)
+    return f - np.einsum("nij,nj->ni", K, q) - np.einsum("nij,nj->ni", D, qd)
+
+
+def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
+    """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope."""
+    omega, omega_dot, length, l_dot, l_ddot = prep.time_functions(t_out)
+    qdd = modal_acceleration(prep, t_out, q, qd)
+    M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
+    ex, ey = prep.mats.ex.astype(bool), prep.mats.ey.astype(bool)
+    X, Y = q[:, ex], q[:, ey]
+    x, y = X @ prep.phi_samples.T, Y @ prep.phi_samples.T
+    slope = np.arctan(np.hypot(X @ prep.dphi_samples.T, Y @ prep.dphi_samples.T).max(axis=1) / length)
+    n = np.full(len(t_out), SHAPE_SAMPLES)
+    return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=np.full(len(t_out), prep.r),
+                  tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd,
+                  x_particles=x, y_particles=y, omega=omega, switch_times=np.zeros(0),
+                  deployment_duration=prep.plan.t_end, link_length=0.0, exit_offset=prep.r, model="continuum",
+                  method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope, notes=unused_fields(prep.scenario))
+
+
+def unused_fields(scenario: Scenario) -> list[str]:
+    return [f"chain.link_length_m = {scenario.chain['link_length_m']:g} m is not used by the continuous beam "
+            "(no links: docs/model.md, 'The continuous beam')"]
+
+
+def elastic_moment(result: Result) -> tuple[np.ndarray, np.ndarray]:
+    """The modal-sum root moment (Eq. B10) of a beam result, for the convergence table."""
+    prep = Prepared(ScenarioInputs(result.scenario))
+    _, _, length, l_dot, _ = prep.time_functions(result.t)
+    return elastic_root_moment(prep.mats, length, prep.EI, prep.EJ, prep.rho, prep.zeta, result.q, result.qdot, l_dot)
+
+
+def spinning_frequencies(scenario: Scenario, length: float) -> dict:
+    """Natural frequencies of the beam at outside length ``length`` under the spin at t = 0.
+
+    Eq. B5 at fixed length (l_dot = l_ddot = 0), undamped, with the scenario's nu modes: the
+    imaginary parts of the eigenvalues of [[0, I], [-K, -D]]. Returns {"n", "nonrotating",
+    "spinning"} in rad/s; "n" is 0 (no links).
+    """
+    if not (np.isfinite(length) and 0 < length <= MAX_LENGTH_M):
+        raise ValueError(f"--length: value {length!r} m is out of range (allowed 0 m < length <= {MAX_LENGTH_M:g} m)")
+    nu = scenario.chain["modes"]
+    mats = matrices(nu)
+    EI, EJ = scenario.bending_stiffness
+    rho = scenario.boom["mass_per_length_kg_m"]
+    omega, omega_dot = SpinHistory.from_spin(scenario.spin)(np.array([0.0]))
+    zero, ell = np.zeros(1), np.array([float(length)])
+    K, D, _ = system(mats, omega, omega_dot, ell, zero, zero, scenario.chain["exit_offset_m"], EI, EJ, rho,
+                     np.zeros(nu))
+    A = np.zeros((2 * nu, 2 * nu))
+    A[:nu, nu:] = np.eye(nu)
+    A[nu:, :nu] = -K[0]
+    A[nu:, nu:] = -D[0]
+    lam = np.linalg.eigvals(A)
+    spinning = np.sort(np.abs(lam.imag[lam.imag > 1e-12]))
+    if spinning.size < nu:  # a mode driven unstable (real eigenvalues): report it as 0
+        spinning = np.concatenate([np.zeros(nu - spinning.size), spinning])
+    return {"n": 0, "nonrotating": np.sort(modal_frequencies(mats, EI, EJ, rho, ell)[0]), "spinning": spinning}
