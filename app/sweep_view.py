@@ -2,16 +2,19 @@
 
 ``sweep_panel(on_select, base_scenario_getter=None)`` returns a Panel viewable with two axis
 selectors (field, lo, hi, count), Run / Stop, a live progress bar, a heat map of peak M / allowable
-with its 1.0 contour, and a heat map of the peak tip deflection. Cells fill in as chunks finish;
-cells where the linear model is beyond its validity are hatched; a rejected or failed scenario is a
-grey cell with its error in the hover. Clicking a cell calls ``on_select(scenario)`` with that
-cell's (validated) scenario, e.g. to load it in the single-run view.
+with its boundary contour (M = allowable x margin), and a heat map of the peak tip deflection.
+Cells fill in as chunks finish; cells where the linear model is beyond its validity are hatched; a
+rejected or failed scenario is a grey cell with its error in the hover. Clicking a cell calls
+``on_select(scenario)`` with that cell's (validated) scenario, e.g. to load it in the single-run
+view. "Zoom to the boundary" sets the axis ranges around the contour and runs again.
 
-Runs are in-process (``wispsim.sweep.sweep(..., workers=0)``) in a worker thread; the progress and
-the maps are updated from the event loop (polling), never from the thread. A Dask LocalCluster is
-not used here: with processes it hangs inside a Panel server (docs/sweeps.md), and in-process is fine
-up to the view's cap of MAX_ROWS rows. No physics here: the scenarios come from the sweep spec and
-the one validator.
+Where it runs: on the Dask scheduler named by WISPSIM_DASK_SCHEDULER (app/dask_backend.py) when it
+answers, else in-process (``wispsim.sweep.sweep(..., workers=0)``); either way from a worker
+thread, with the progress and the maps updated from the event loop (polling), never from the
+thread. A scheduler that is down at Run falls back to in-process (within the in-process cap); one
+that goes away mid-sweep stops the sweep with the finished cells kept. A Dask LocalCluster is not
+started here: with processes it hangs inside a Panel server (docs/sweeps.md). No physics here: the
+scenarios come from the sweep spec and the one validator.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import html
 import importlib
 import math
 import threading
+import time
 
 import numpy as np
 import panel as pn
@@ -28,19 +32,27 @@ from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMappe
 from bokeh.palettes import RdYlGn11, interp_palette
 from bokeh.plotting import figure
 
+import dask_backend
 import wispsim
 from wispsim import Scenario, ScenarioError
 
-sw = importlib.import_module("wispsim.sweep")  # the module (``wispsim.sweep`` may also name the function)
+sw = importlib.import_module("wispsim.sweep")  # the package (``wispsim.sweep`` may also name the function)
 
-MAX_ROWS = 2_500  # cap on cells (rows) per sweep in the dashboard
-MAX_COUNT = 50  # grid points per axis
+# Caps on cells per sweep (benchmarks/bench_sweep_view.py measures both reasons). In-process the
+# scenarios share the server's one core with every session (~15-25 ms each for Fig. 1 size: 2 500
+# cells hold it for about a minute). On Dask the server only draws: the limit is the heat map, whose
+# first push of a 100 x 100 table is ~1.4 MB and ~0.1 s of the event loop (40 000 cells: ~0.5 s, a
+# stall for every session); later updates are patches of the new cells only.
+MAX_ROWS = 2_500
+MAX_ROWS_DASK = 10_000
+MAX_COUNT, MAX_COUNT_DASK = 50, 100  # grid points per axis
+DASK_CHUNK = 25  # scenarios per Dask task at most: cells arrive, and Stop acts, every ~0.5 s of a worker
 POLL_S = 0.25
 
 # label -> (field, default lo, default hi, unit)
 AXES: dict[str, tuple[str, float, float, str]] = {
-    "Deployment duration": ("deployment.duration_s", 600.0, 2000.0, "s"),
-    "Spin rate |ω|": ("spin.rate_deg_s", 0.25, 2.0, "deg/s"),
+    "Deployment duration": ("deployment.duration_s", 100.0, 2000.0, "s"),
+    "Spin rate |ω|": ("spin.rate_deg_s", 0.25, 3.0, "deg/s"),
     "Spin-axis tilt ω₃/|ω|": ("spin.tilt", 0.0, 0.5, ""),
     "Paper v_max": ("deployment.v_max_m_s", 0.1, 0.3, "m/s"),
     "Damping ratio ζ": ("chain.damping_ratio", 0.01, 0.2, ""),
@@ -65,7 +77,7 @@ def default_range(field: str, base: Scenario) -> tuple[float, float]:
     """The default (lo, hi) of an axis for this base scenario.
 
     A paper-profile deployment cannot last longer than its t_max_s (the validator refuses it), so
-    the default duration range stops there (fig1: 600..1500 s rather than 600..2000 s).
+    the default duration range stops there (fig1: 100..1500 s rather than 100..2000 s).
     """
     label = LABEL_OF[field]
     lo, hi = AXES[label][1], AXES[label][2]
@@ -81,8 +93,24 @@ def build_spec(base: Scenario, x: tuple[str, float, float, int], y: tuple[str, f
     return {"base": base.to_dict(), "axes": axes, "mode": "grid"}
 
 
+VALUE_COLUMNS = ("ratio", "deflection", "moment", "hatch", "status", "error")
+COLUMNS = ("row", "x", "y", "left", "right", "bottom", "top") + VALUE_COLUMNS
+
+
+def cell_values(rec: dict | None) -> dict:
+    """The value columns of one cell from its result record (None: not finished yet)."""
+    ok = rec is not None and rec.get("status") == "ok"
+    return {"ratio": float(rec["root_moment_ratio"]) if ok else math.nan,
+            "deflection": float(rec["peak_tip_deflection_m"]) if ok else math.nan,
+            "moment": float(rec["peak_root_moment_Nm"]) if ok else math.nan,
+            "hatch": "/" if ok and rec.get("linear_valid") is False else " ",
+            "status": "pending" if rec is None else rec.get("status", ""),
+            "error": "" if rec is None else (rec.get("error") or "")}
+
+
 def cell_table(spec, records: dict[int, dict]) -> dict[str, list]:
-    """Column data for the heat maps: one entry per grid cell of ``spec`` (x axis = first axis).
+    """Column data for the heat maps: one entry per grid cell of ``spec``, entry i = row i (x axis =
+    first axis).
 
     Cells not finished yet, or whose scenario failed, have NaN values (drawn grey). ``left/right/
     bottom/top`` are cell edges half-way between grid values.
@@ -90,26 +118,16 @@ def cell_table(spec, records: dict[int, dict]) -> dict[str, list]:
     fx, fy = spec.fields
     gx, gy = spec.grid
     ex, ey = _edges(gx), _edges(gy)
-    out: dict[str, list] = {k: [] for k in ("row", "x", "y", "left", "right", "bottom", "top", "ratio",
-                                            "deflection", "moment", "hatch", "status", "error")}
+    ix, iy = {v: i for i, v in enumerate(gx)}, {v: j for j, v in enumerate(gy)}
+    out: dict[str, list] = {k: [] for k in COLUMNS}
     for row in range(spec.n_rows):
         ov = spec.overrides(row)
-        i, j = gx.index(ov[fx]), gy.index(ov[fy])
-        rec = records.get(row)
-        ok = rec is not None and rec.get("status") == "ok"
-        out["row"].append(row)
-        out["x"].append(float(ov[fx]))
-        out["y"].append(float(ov[fy]))
-        out["left"].append(ex[i])
-        out["right"].append(ex[i + 1])
-        out["bottom"].append(ey[j])
-        out["top"].append(ey[j + 1])
-        out["ratio"].append(float(rec["root_moment_ratio"]) if ok else math.nan)
-        out["deflection"].append(float(rec["peak_tip_deflection_m"]) if ok else math.nan)
-        out["moment"].append(float(rec["peak_root_moment_Nm"]) if ok else math.nan)
-        out["hatch"].append("/" if ok and rec.get("linear_valid") is False else " ")
-        out["status"].append("pending" if rec is None else rec.get("status", ""))
-        out["error"].append("" if rec is None else (rec.get("error") or ""))
+        i, j = ix[ov[fx]], iy[ov[fy]]
+        for k, v in (("row", row), ("x", float(ov[fx])), ("y", float(ov[fy])), ("left", ex[i]),
+                     ("right", ex[i + 1]), ("bottom", ey[j]), ("top", ey[j + 1])):
+            out[k].append(v)
+        for k, v in cell_values(records.get(row)).items():
+            out[k].append(v)
     return out
 
 
@@ -122,17 +140,25 @@ def _edges(values: list) -> list[float]:
     return [v[0] - (mid[0] - v[0])] + list(mid) + [v[-1] + (v[-1] - mid[-1])]
 
 
-def contour_lines(spec, records: dict[int, dict], level: float = 1.0) -> dict[str, list]:
-    """The ``level`` contour of M / allowable over the grid as multi_line data {"xs", "ys"}."""
+def ratio_grid(spec, records: dict[int, dict]) -> np.ndarray:
+    """M / allowable as Z[j, i] at (x_i, y_j) of the grid; NaN where not finished or failed."""
     gx, gy = spec.grid
-    if len(gx) < 2 or len(gy) < 2:
-        return {"xs": [], "ys": []}
+    ix, iy = {v: i for i, v in enumerate(gx)}, {v: j for j, v in enumerate(gy)}
     Z = np.full((len(gy), len(gx)), np.nan)
     fx, fy = spec.fields
     for row, rec in records.items():
         if rec.get("status") == "ok":
             ov = spec.overrides(row)
-            Z[gy.index(ov[fy]), gx.index(ov[fx])] = rec["root_moment_ratio"]
+            Z[iy[ov[fy]], ix[ov[fx]]] = rec["root_moment_ratio"]
+    return Z
+
+
+def contour_lines(spec, records: dict[int, dict], level: float = 1.0) -> dict[str, list]:
+    """The ``level`` contour of M / allowable over the grid as multi_line data {"xs", "ys"}."""
+    gx, gy = spec.grid
+    if len(gx) < 2 or len(gy) < 2:
+        return {"xs": [], "ys": []}
+    Z = ratio_grid(spec, records)
     if not np.isfinite(Z).any() or np.nanmin(Z) > level or np.nanmax(Z) < level:
         return {"xs": [], "ys": []}
     import contourpy
@@ -142,21 +168,44 @@ def contour_lines(spec, records: dict[int, dict], level: float = 1.0) -> dict[st
     return {"xs": [list(s[:, 0]) for s in lines], "ys": [list(s[:, 1]) for s in lines]}
 
 
-class SweepView(pn.viewable.Viewer):
-    """State and widgets of the view (a Panel Viewer). Logic methods work without a server."""
+def boundary_ranges(spec, lines: dict[str, list]) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """Axis ranges around a contour: its extent plus one grid step each side, inside the swept ranges
+    (so every value is one the validator already accepted). None when there is no contour."""
+    if not lines["xs"]:
+        return None
+    out = []
+    for values, pts in zip(spec.grid, (lines["xs"], lines["ys"])):
+        v = np.asarray(values, float)
+        p = np.concatenate([np.asarray(s, float) for s in pts])
+        step = float(np.max(np.diff(v))) if len(v) > 1 else 0.0
+        lo, hi = max(v[0], float(p.min()) - step), min(v[-1], float(p.max()) + step)
+        if hi <= lo:  # a contour along one grid line: keep a cell either side
+            lo, hi = max(v[0], lo - step), min(v[-1], hi + step)
+        out.append((lo, hi))
+    return out[0], out[1]
 
-    def __init__(self, on_select, base_scenario_getter=None, **params):
+
+class SweepView(pn.viewable.Viewer):
+    """State and widgets of the view (a Panel Viewer). Logic methods work without a server.
+
+    scheduler: the Dask scheduler address; default: WISPSIM_DASK_SCHEDULER ("" runs in-process).
+    """
+
+    def __init__(self, on_select, base_scenario_getter=None, scheduler: str | None = None, **params):
         super().__init__(**params)
         self.on_select = on_select
         self.get_base = base_scenario_getter or _fig1
+        self.address = dask_backend.scheduler_address() if scheduler is None else scheduler.strip()
+        self.dask_state: tuple[str, str] | None = None  # ("ok", "N workers") / ("down", why); None: not checked
         base = self._base_or_fig1()
         labels = list(AXES)
+        count_max = MAX_COUNT_DASK if self.address else MAX_COUNT
         self.x_axis = pn.widgets.Select(label="x axis", options=labels, value=DEFAULT_X, width=200)
         self.y_axis = pn.widgets.Select(label="y axis", options=labels, value=DEFAULT_Y, width=200)
         self.x_lo, self.x_hi = pn.widgets.FloatInput(label="from", width=95), pn.widgets.FloatInput(label="to", width=95)
         self.y_lo, self.y_hi = pn.widgets.FloatInput(label="from", width=95), pn.widgets.FloatInput(label="to", width=95)
-        self.x_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=MAX_COUNT, width=80)
-        self.y_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=MAX_COUNT, width=80)
+        self.x_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=count_max, width=80)
+        self.y_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=count_max, width=80)
         self._set_range(self.x_axis.value, self.x_lo, self.x_hi, base)
         self._set_range(self.y_axis.value, self.y_lo, self.y_hi, base)
         self.x_axis.param.watch(lambda e: self._set_range(e.new, self.x_lo, self.x_hi, self._base_or_fig1()), "value")
@@ -164,24 +213,37 @@ class SweepView(pn.viewable.Viewer):
         self.run_button = pn.widgets.Button(label="Run sweep", color="primary", width=120)
         self.stop_button = pn.widgets.Button(label="Stop", color="default", width=80, disabled=True)
         self.progress = pn.indicators.Progress(value=0, max=100, width=210, bar_color="primary")  # under the two buttons
+        self.margin = pn.widgets.FloatInput(label="Boundary: M = allowable ×", value=1.0, start=0.05, end=5.0,
+                                            step=0.05, width=190)
+        self.zoom_button = pn.widgets.Button(label="Zoom to the boundary", width=170, align="end",
+                                             css_classes=["ws-sweep-zoom"])
         self.status = pn.pane.Markdown("Choose two axes and press **Run sweep**.", sizing_mode="stretch_width")
+        self.where = pn.pane.Markdown(self.where_text(), sizing_mode="stretch_width", css_classes=["ws-sweep-where"],
+                                      margin=(0, 10))
         self.run_button.on_click(self._on_run_click)
         self.stop_button.on_click(lambda e: self.stop())
+        self.zoom_button.on_click(self._on_zoom_click)
+        self.margin.param.watch(lambda e: self._push(), "value")
 
         self.spec = None
         self.records: dict[int, dict] = {}
         self.done = self.total = 0
         self.error: str | None = None
+        self.ran_on = ""  # where the last sweep ran, for its status line
+        self.elapsed_s: float | None = None
         self.running = False
         self._stop = threading.Event()
         self._lock = threading.Lock()
-        self.source = ColumnDataSource({k: [] for k in ("row", "x", "y", "left", "right", "bottom", "top", "ratio",
-                                                        "deflection", "moment", "hatch", "status", "error")})
+        self._shown_spec = None  # the spec whose full table the maps hold; later records go as patches
+        self._shown: set[int] = set()
+        self._contour_key = None
+        self.source = ColumnDataSource({k: [] for k in COLUMNS})
         self.contour = ColumnDataSource({"xs": [], "ys": []})
         self.ratio_mapper = LinearColorMapper(palette=list(RATIO_PALETTE), low=0.0, high=2.0, nan_color=NAN_COLOR,
                                               high_color="#67001f")
         self.deflection_mapper = LinearColorMapper(palette=DEFLECTION_PALETTE, low=0.0, high=1.0, nan_color=NAN_COLOR)
-        self.ratio_fig = self._heatmap("Peak root moment / allowable (black: 1.0)", "ratio", self.ratio_mapper)
+        self.ratio_fig = self._heatmap("Peak root moment / allowable (black: M = allowable × margin)", "ratio",
+                                       self.ratio_mapper)
         self.ratio_fig.multi_line("xs", "ys", source=self.contour, line_color="black", line_width=3)
         self.deflection_fig = self._heatmap("Peak tip deflection (m)", "deflection", self.deflection_mapper)
         self.source.selected.on_change("indices", self._on_cell_selected)
@@ -189,6 +251,34 @@ class SweepView(pn.viewable.Viewer):
         self._doc = None
 
     # ---- logic (no server needed) --------------------------------------------------------------
+    @property
+    def cap(self) -> int:
+        """Cells allowed per sweep: the Dask cap unless Dask was found unavailable."""
+        return MAX_ROWS_DASK if self.address and (self.dask_state or ("ok",))[0] == "ok" else MAX_ROWS
+
+    def where_text(self) -> str:
+        if not self.address:
+            return f"Runs **in-process**, at most {MAX_ROWS} cells."
+        if self.dask_state is None:
+            return f"Runs **on Dask at {html.escape(self.address)}** (checking…), at most {MAX_ROWS_DASK} cells."
+        kind, text = self.dask_state
+        if kind == "ok":
+            return f"Runs **on Dask at {html.escape(self.address)}: {text}**, at most {MAX_ROWS_DASK} cells."
+        return f"Runs **in-process**, at most {MAX_ROWS} cells: {html.escape(text)}."
+
+    def check_backend(self):
+        """Connect to the configured scheduler (blocking): the client, or None to run in-process."""
+        if not self.address:
+            return None
+        try:
+            client = dask_backend.client(self.address)
+            n = dask_backend.workers(client)
+        except dask_backend.DaskUnavailable as exc:
+            self.dask_state = ("down", str(exc))
+            return None
+        self.dask_state = ("ok", f"{n} worker" + ("s" if n != 1 else ""))
+        return client
+
     def _base_or_fig1(self) -> Scenario:
         try:
             base = self.get_base()
@@ -213,13 +303,14 @@ class SweepView(pn.viewable.Viewer):
         for (f, lo, hi, n) in (x, y):
             if lo is None or hi is None or n is None:
                 raise ScenarioError([(f, "give from, to and points")])
-        return sw.parse_spec(build_spec(base, x, y), cap=MAX_ROWS)
+        return sw.parse_spec(build_spec(base, x, y), cap=self.cap)
 
     def start(self):
         """Validate and reset for a run; returns the spec (raises ScenarioError on bad input)."""
         spec = self.make_spec()
         with self._lock:
             self.spec, self.records, self.done, self.total, self.error = spec, {}, 0, spec.n_rows, None
+        self.elapsed_s = None
         self._stop.clear()
         self.running = True
         return spec
@@ -234,12 +325,47 @@ class SweepView(pn.viewable.Viewer):
             self.done, self.total = done, total
             return not self._stop.is_set()
 
+        t0 = time.perf_counter()
         try:
-            sw.sweep(spec, workers=0, cap=MAX_ROWS, progress=progress, on_chunk=on_chunk)
+            client = self.check_backend()
+            if client is None and spec.n_rows > MAX_ROWS:
+                self.error = (f"{spec.n_rows} cells is over the in-process cap of {MAX_ROWS}"
+                              + (f" ({self.dask_state[1]})" if self.dask_state else "") + ": choose fewer points")
+                return
+            self.ran_on = "in-process" if client is None else f"on Dask at {self.address}"
+            if client is None:
+                sw.sweep(spec, workers=0, cap=MAX_ROWS, progress=progress, on_chunk=on_chunk)
+            else:
+                chunk = max(1, min(DASK_CHUNK, math.ceil(spec.n_rows / (4 * dask_backend.threads(client)))))
+                with client.as_current():  # the runner's as_completed() finds the client here
+                    df = sw.sweep(spec, scheduler=client, cap=MAX_ROWS_DASK, chunk_size=chunk, progress=progress,
+                                  on_chunk=on_chunk)
+                self._note_not_run(df, client)
         except Exception as exc:  # shown in the status line; the view stays usable
             self.error = f"{type(exc).__name__}: {exc}"
         finally:
+            self.elapsed_s = time.perf_counter() - t0
             self.running = False
+
+    def _note_not_run(self, df, client):
+        """Dask tasks that did not finish (scheduler gone, task failed): grey "not run" cells, the
+        finished ones kept, and the reason in the status line."""
+        lost = df[df["error"].astype(str).str.startswith("not run")]
+        if lost.empty:
+            return
+        with self._lock:
+            for row, err in zip(lost["row"], lost["error"]):
+                self.records[int(row)] = {"row": int(row), "status": "not run", "error": str(err)}
+            self.done = sum(1 for r in self.records.values() if r["status"] != "not run")
+        if self._stop.is_set():
+            return
+        if not dask_backend.is_connected(client):
+            self.dask_state = ("down", f"the Dask scheduler at {self.address} went away")
+            self.error = (f"the Dask scheduler at {self.address} went away after {self.done} of {self.total} "
+                          f"scenarios: the {self.done} finished cells are kept, {len(lost)} were not run; "
+                          "press Run to sweep again (in-process if it is still down)")
+        else:
+            self.error = f"{len(lost)} scenarios were not run on Dask: {lost['error'].iloc[0]}"
 
     def run_blocking(self):
         """start + compute + refresh in the calling thread (tests, notebooks)."""
@@ -263,43 +389,66 @@ class SweepView(pn.viewable.Viewer):
             self.refresh()
 
     def refresh(self):
-        """Push the records finished so far to the maps, the progress bar and the status line."""
+        """Push the records finished so far to the maps, the progress bar and the status line: the
+        whole table once per sweep, then patches of the cells that finished since."""
+        self.where.object = self.where_text()
         spec = self.spec
         if spec is None:
             return
         with self._lock:
             records = dict(self.records)
-        data = cell_table(spec, records)
-        self.source.data = data
-        self.contour.data = contour_lines(spec, records)
+        if self._shown_spec is not spec:
+            self.source.data = cell_table(spec, records)
+            self._shown_spec, self._shown = spec, set(records)
+        else:
+            new = [r for r, rec in records.items() if r not in self._shown or rec["status"] == "not run"]
+            if new:
+                vals = {r: cell_values(records[r]) for r in new}
+                self.source.patch({k: [(r, vals[r][k]) for r in new] for k in VALUE_COLUMNS})
+                self._shown.update(new)
+        level = float(self.margin.value or 1.0)
+        key = (id(spec), len(records), level)
+        if key != self._contour_key:  # the contour costs ~20 ms at 10 000 cells: only when it can change
+            self.contour.data = contour_lines(spec, records, level)
+            self._contour_key = key
+        data = self.source.data
         fin = [v for v in data["deflection"] if math.isfinite(v)]
         if fin:
             self.deflection_mapper.low, self.deflection_mapper.high = min(fin), max(max(fin), min(fin) + 1e-12)
         fx, fy = spec.fields
-        for fig, f in ((self.ratio_fig, fx), (self.deflection_fig, fx)):
-            fig.xaxis.axis_label = _axis_label(f)
+        for fig in (self.ratio_fig, self.deflection_fig):
+            fig.xaxis.axis_label = _axis_label(fx)
             fig.yaxis.axis_label = _axis_label(fy)
         self.progress.value = int(round(100 * self.done / max(self.total, 1)))
         self.status.object = self.summary_text(data)
 
     def summary_text(self, data) -> str:
         n = len(data["row"])
-        ok = [i for i in range(n) if data["status"][i] == "ok"]
-        err = [i for i in range(n) if data["status"][i] == "error"]
-        parts = [f"{self.done} / {self.total} scenarios" + (" (running)" if self.running else "")]
+        status = data["status"]
+        ok = [i for i in range(n) if status[i] == "ok"]
+        err = [i for i in range(n) if status[i] == "error"]
+        not_run = sum(1 for s in status if s == "not run")
+        head = f"{self.done} / {self.total} scenarios" + (" (running)" if self.running else "")
+        if not self.running and self.elapsed_s and self.done:
+            head += f" in {self.elapsed_s:.1f} s ({self.done / self.elapsed_s:.3g} /s, {html.escape(self.ran_on)})"
+        parts = [head]
         if ok:
+            level = float(self.margin.value or 1.0)
             k = max(ok, key=lambda i: data["ratio"][i])
-            over = sum(1 for i in ok if data["ratio"][i] > 1.0)
+            over = sum(1 for i in ok if data["ratio"][i] > level)
             parts.append(f"max M/allowable **{data['ratio'][k]:.3g}** at ({data['x'][k]:.4g}, {data['y'][k]:.4g})")
-            parts.append(f"{over} cell{'s' if over != 1 else ''} over the allowable")
+            bound = "the allowable" if level == 1.0 else f"allowable × {level:g}"
+            parts.append(f"{over} cell{'s' if over != 1 else ''} over {bound}")
             nonlin = sum(1 for i in ok if data["hatch"][i] != " ")
             if nonlin:
                 parts.append(f"{nonlin} hatched: beyond linear validity")
         if err:
-            parts.append(f"{len(err)} failed (grey; e.g. {data['error'][err[0]]})")
+            parts.append(f"{len(err)} failed (grey; e.g. {html.escape(data['error'][err[0]])})")
+        if not_run:
+            parts.append(f"{not_run} not run (grey)")
         if self.error:
-            parts.append(f"error: {self.error}")
-        if not self.running and self.done < self.total:
+            parts.append(f"error: {html.escape(self.error)}")
+        if not self.running and self.done < self.total and not self.error:
             parts.append("stopped")
         return " · ".join(parts) + ". Click a cell to load its scenario."
 
@@ -318,7 +467,35 @@ class SweepView(pn.viewable.Viewer):
         """Act as if the cell of ``row`` were clicked (tests)."""
         self.source.selected.indices = [list(self.source.data["row"]).index(row)]
 
+    def zoom_to_boundary(self) -> bool:
+        """Set the axis ranges around the boundary contour of the last sweep; False (and why, in the
+        status line) when there is none."""
+        spec = self.spec
+        level = float(self.margin.value or 1.0)
+        if spec is None or self.running:
+            self.status.object = "Run a sweep first; then **Zoom to the boundary** narrows it to the contour."
+            return False
+        with self._lock:
+            records = dict(self.records)
+        rng = boundary_ranges(spec, contour_lines(spec, records, level))
+        if rng is None:
+            Z = ratio_grid(spec, records)
+            seen = f" (M / allowable {np.nanmin(Z):.3g}..{np.nanmax(Z):.3g})" if np.isfinite(Z).any() else ""
+            self.status.object = (f"The boundary M = allowable × {level:g} is not on this grid{seen}: widen the "
+                                  "ranges (e.g. shorter durations, faster spin) and run again.")
+            return False
+        fx, fy = spec.fields
+        for field, sel, lo_w, hi_w, (lo, hi) in ((fx, self.x_axis, self.x_lo, self.x_hi, rng[0]),
+                                                 (fy, self.y_axis, self.y_lo, self.y_hi, rng[1])):
+            sel.value = LABEL_OF[field]  # the swept axes (the pickers may have changed since)
+            lo_w.value, hi_w.value = lo, hi
+        return True
+
     # ---- server-side run -----------------------------------------------------------------------
+    async def _on_zoom_click(self, event=None):
+        if self.zoom_to_boundary():
+            await self._on_run_click()
+
     async def _on_run_click(self, event=None):
         if self.running:
             return
@@ -340,6 +517,20 @@ class SweepView(pn.viewable.Viewer):
             self.running = False
             self._push()
             self.run_button.disabled, self.stop_button.disabled = False, True
+
+    def _start_probe(self):
+        """Say where sweeps will run as soon as the page is up: connect in a thread (up to
+        CONNECT_TIMEOUT_S when the scheduler is down), then update the line on the event loop."""
+        doc = pn.state.curdoc
+
+        def probe():
+            self.check_backend()
+            if doc is not None and doc.session_context is not None:
+                doc.add_next_tick_callback(lambda: setattr(self.where, "object", self.where_text()))
+            else:
+                self.where.object = self.where_text()
+
+        threading.Thread(target=probe, name="wispsim-dask-probe", daemon=True).start()
 
     # ---- layout --------------------------------------------------------------------------------
     def _heatmap(self, title, column, mapper):
@@ -366,18 +557,24 @@ class SweepView(pn.viewable.Viewer):
         return self._layout
 
     def _build_layout(self):
-        axis = lambda label, sel, lo, hi, n: pn.Column(pn.pane.Markdown(f"**{label}**", margin=(0, 5)), sel,
-                                                        pn.Row(lo, hi, n))
-        controls = pn.Row(axis("x", self.x_axis, self.x_lo, self.x_hi, self.x_n),
-                          axis("y", self.y_axis, self.y_lo, self.y_hi, self.y_n),
-                          pn.Column(pn.Row(self.run_button, self.stop_button), self.progress))
-        return pn.Column(controls, self.status,
+        # the selects are labelled "x axis" / "y axis" themselves; in a narrow window the blocks wrap
+        axis = lambda sel, lo, hi, n: pn.Column(sel, pn.Row(lo, hi, n))
+        controls = pn.Row(axis(self.x_axis, self.x_lo, self.x_hi, self.x_n),
+                          axis(self.y_axis, self.y_lo, self.y_hi, self.y_n),
+                          pn.Column(pn.Row(self.run_button, self.stop_button), self.progress),
+                          styles={"flex-wrap": "wrap"})
+        if self.address and self.dask_state is None:
+            self._start_probe()
+        return pn.Column(controls, pn.Row(self.margin, self.zoom_button, self.where, styles={"flex-wrap": "wrap"},
+                                          sizing_mode="stretch_width"),
+                         self.status,
                          pn.Row(pn.pane.Bokeh(self.ratio_fig, sizing_mode="stretch_width"),
                                 pn.pane.Bokeh(self.deflection_fig, sizing_mode="stretch_width"),
                                 sizing_mode="stretch_width"),
-                         pn.pane.Markdown(f"In-process, at most {MAX_ROWS} cells. Hatched: link rotation beyond "
-                                          "the linear model's validity. Grey: rejected or failed scenario (hover "
-                                          "for the reason). Larger sweeps, on Dask: `wispsim sweep` (docs/sweeps.md).",
+                         pn.pane.Markdown("Hatched: link rotation beyond the linear model's validity. Grey: "
+                                          "rejected, failed or not run (hover for the reason). Sweeps run on Dask "
+                                          "when WISPSIM_DASK_SCHEDULER names a scheduler; larger ones: "
+                                          "`wispsim sweep` (docs/sweeps.md).",
                                           styles={"font-size": "0.85em", "color": "#555"}),
                          sizing_mode="stretch_width")
 
@@ -395,10 +592,11 @@ def _axis_label(field: str) -> str:
     return f"{label} ({unit})" if unit else label
 
 
-def sweep_panel(on_select, base_scenario_getter=None):
+def sweep_panel(on_select, base_scenario_getter=None, scheduler: str | None = None):
     """The Sweep view: a Panel viewable (a ``SweepView``, which also holds the state and logic).
 
     on_select(scenario): called with the clicked cell's Scenario. base_scenario_getter(): the
-    scenario to sweep around (read when Run is pressed); default: the fig1 preset.
+    scenario to sweep around (read when Run is pressed); default: the fig1 preset. scheduler: a
+    Dask scheduler address; default WISPSIM_DASK_SCHEDULER ("": in-process).
     """
-    return SweepView(on_select, base_scenario_getter)
+    return SweepView(on_select, base_scenario_getter, scheduler)

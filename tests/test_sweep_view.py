@@ -27,7 +27,7 @@ def short_fig1():
 
 
 def small_view(selected, nx=3, ny=2):
-    view = sweep_view.sweep_panel(selected.append, short_fig1)
+    view = sweep_view.sweep_panel(selected.append, short_fig1, scheduler="")  # in-process
     view.x_n.value, view.y_n.value = nx, ny
     return view
 
@@ -36,14 +36,14 @@ def test_defaults_are_duration_by_spin_rate_for_fig1():
     view = sweep_view.sweep_panel(lambda s: None)
     assert view.x_axis.value == "Deployment duration" and view.y_axis.value == "Spin rate |ω|"
     # fig1 uses the paper profile, which cannot last longer than t_max_s = 1500 s
-    assert (view.x_lo.value, view.x_hi.value) == (600.0, 1500.0)
-    assert (view.y_lo.value, view.y_hi.value) == (0.25, 2.0)
+    assert (view.x_lo.value, view.x_hi.value) == (100.0, 1500.0)
+    assert (view.y_lo.value, view.y_hi.value) == (0.25, 3.0)
     assert view.x_n.value == view.y_n.value == 8
     spec = view.make_spec()
     assert spec.fields == ["deployment.duration_s", "spin.rate_deg_s"] and spec.n_rows == 64
     smooth = sweep_view.sweep_panel(lambda s: None, lambda: wispsim.preset("fig1").with_overrides(
         {"deployment.profile": "smooth"}))
-    assert (smooth.x_lo.value, smooth.x_hi.value) == (600.0, 2000.0)
+    assert (smooth.x_lo.value, smooth.x_hi.value) == (100.0, 2000.0)
     view.y_axis.value = "Spin-axis tilt ω₃/|ω|"  # choosing an axis loads its default range
     assert (view.y_lo.value, view.y_hi.value) == (0.0, 0.5) and view.y_lo.label == "from"
 
@@ -139,3 +139,59 @@ def test_async_run_updates_progress_and_can_be_stopped(monkeypatch):
     assert seen[-1] < 100 and "stopped" in view.status.object  # stopped part-way
     assert 0 < sum(s == "ok" for s in view.source.data["status"]) < 12
     assert view.__panel__() is view.__panel__()  # one layout per view
+
+
+def test_the_default_grid_shows_the_boundary_and_zoom_narrows_to_it():
+    # fig1's default 8 x 8 grid (100..1500 s x 0.25..3 deg/s) reaches the allowable
+    view = sweep_view.sweep_panel(lambda s: None, short_fig1, scheduler="")
+    spec = view.run_blocking()
+    ratio = view.source.data["ratio"]
+    assert min(ratio) < 1.0 < max(ratio)
+    lines = view.contour.data
+    assert lines["xs"] and "in-process" in view.where.object
+    # every contour vertex lies between two grid nodes whose directly simulated M / allowable
+    # straddle 1.0 (the nodes' values come from simulate(), not from the view)
+    gx, gy = spec.grid
+    direct = lambda x, y: wispsim.simulate(sw.build_scenario(spec.base, {spec.fields[0]: x, spec.fields[1]: y})
+                                           ).summary["root_moment_ratio"]
+    x, y = lines["xs"][0][len(lines["xs"][0]) // 2], lines["ys"][0][len(lines["ys"][0]) // 2]
+    if x in gx:  # a vertex on a vertical grid line: bracketed along y
+        j = max(k for k in range(len(gy)) if gy[k] <= y)
+        a, b = direct(x, gy[j]), direct(x, gy[min(j + 1, len(gy) - 1)])
+    else:
+        i = max(k for k in range(len(gx)) if gx[k] <= x)
+        a, b = direct(gx[i], y), direct(gx[min(i + 1, len(gx) - 1)], y)
+    assert min(a, b) <= 1.0 <= max(a, b)
+    # a margin moves the line to M = allowable x margin
+    view.margin.value = 0.5
+    assert view.contour.data["xs"] != lines["xs"] and "over allowable × 0.5" in view.status.object
+    view.margin.value = 1.0
+    (x0, x1), (y0, y1) = sweep_view.boundary_ranges(spec, view.contour.data)
+    assert view.zoom_to_boundary()
+    assert (view.x_lo.value, view.x_hi.value, view.y_lo.value, view.y_hi.value) == (x0, x1, y0, y1)
+    assert x1 - x0 < gx[-1] - gx[0]  # narrower than the sweep it came from
+    xs = [v for seg in lines["xs"] for v in seg]
+    assert x0 <= min(xs) and max(xs) <= x1
+    zoomed = view.run_blocking()
+    assert zoomed.grid[0][0] == x0 and view.contour.data["xs"]  # the boundary is still on the zoomed grid
+    view.margin.value = 10.0  # no cell reaches 10 x the allowable: nothing to zoom to, and why
+    assert not view.zoom_to_boundary() and "not on this grid" in view.status.object
+
+
+def test_live_updates_are_patches_that_end_equal_to_the_full_table(monkeypatch):
+    view = small_view([], nx=4, ny=3)
+    patches = []
+    cds = type(view.source)
+    real_patch = cds.patch
+    monkeypatch.setattr(cds, "patch", lambda self, p, *a: (patches.append(p), real_patch(self, p, *a)))
+    real_on_chunk = sweep_run.run_chunk
+
+    def chunk_then_refresh(base, items):  # a refresh between chunks, as the event loop's poll does
+        out = real_on_chunk(base, items)
+        view.refresh()
+        return out
+
+    monkeypatch.setattr(sweep_run, "run_chunk", chunk_then_refresh)
+    spec = view.run_blocking()
+    assert patches and all(len(p["ratio"]) < spec.n_rows for p in patches)
+    assert view.source.data == sweep_view.cell_table(spec, view.records)
