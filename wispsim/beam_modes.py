@@ -147,6 +147,50 @@ def axial_load(omega, length, l_ddot, r):
     return perp2 * r / length - l_ddot / length, perp2
 
 
+def system_terms(mats: BeamMatrices, r, EI, EJ, rho, zeta) -> np.ndarray:
+    """The rows [-K, -D, f] of Eq. B5 as constant matrices R_c, one per scalar of ``term_scalars``:
+    R(t) = sum_c s_c(t) R_c, shape (20, nu, 2 nu + 1). Order of the terms (Eq. B5, B8):
+
+    K: theta_dot I1, theta^2 I2, 2 w3 theta Gy I1, w3' Gy, w1 w2 Sxy, -(w2^2 + w3^2) Ex, -(w1^2 + w3^2) Ey,
+       c1 S1, c2 S2, l^-4 diag(beta^4 EI/rho) = diag(Omega^2), theta l^-2 C_hat I1 = C theta I1;
+    D: 2 theta I1, 2 w3 Gy, l^-2 C_hat = diag(2 zeta Omega);
+    f: w2 l' (-2 m0 Ex), (w2' + w1 w3)(-r m0 Ex), (w2' + w1 w3) l (-m1 Ex),
+       w1 l' (2 m0 Ey), (w1' - w2 w3)(r m0 Ey), (w1' - w2 w3) l (m1 Ey).
+    """
+    nu = mats.nu
+    same = mats.same
+    stiff = mats.ex * EI + mats.ey * EJ
+    c_hat = np.diag(2 * np.asarray(zeta, float) * np.broadcast_to(np.sqrt(mats.beta4 * stiff / rho), (nu,)))
+    Ks = [same["I1"], same["I2"], mats.gyro_I1, mats.gyro, mats.sym_xy, np.diag(mats.ex), np.diag(mats.ey),
+          same["S1"], same["S2"], np.diag(mats.beta4 * stiff / rho), c_hat @ same["I1"]]
+    Ds = [same["I1"], mats.gyro, c_hat]
+    fs = [-2 * mats.m0 * mats.ex, -r * mats.m0 * mats.ex, -mats.m1 * mats.ex,
+          2 * mats.m0 * mats.ey, r * mats.m0 * mats.ey, mats.m1 * mats.ey]
+    R = np.zeros((len(Ks) + len(Ds) + len(fs), nu, 2 * nu + 1))
+    for i, k in enumerate(Ks):
+        R[i, :, :nu] = -k
+    for i, d in enumerate(Ds, len(Ks)):
+        R[i, :, nu : 2 * nu] = -d
+    for i, f in enumerate(fs, len(Ks) + len(Ds)):
+        R[i, :, 2 * nu] = f
+    return R
+
+
+def term_scalars(omega, omega_dot, length, l_dot, l_ddot, r) -> np.ndarray:
+    """The scalar functions of time s_c(t) of ``system_terms``, shape (N, 20); theta = l'/l (Eq. B1),
+    (c1, c2) the axial-load coefficients (Eq. B4)."""
+    w1, w2, w3 = omega.T
+    wd1, wd2, wd3 = omega_dot.T
+    theta = l_dot / length
+    c1, c2 = axial_load(omega, length, l_ddot, r)
+    inv2 = 1.0 / length**2
+    ex_drive, ey_drive = wd2 + w1 * w3, wd1 - w2 * w3
+    return np.stack([l_ddot / length - theta**2, theta**2, 2 * w3 * theta, wd3, w1 * w2, -(w2**2 + w3**2),
+                     -(w1**2 + w3**2), c1, c2, inv2**2, theta * inv2,
+                     2 * theta, 2 * w3, inv2,
+                     w2 * l_dot, ex_drive, ex_drive * length, w1 * l_dot, ey_drive, ey_drive * length], axis=1)
+
+
 def system(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, EI, EJ, rho, zeta):
     """Eq. B5 as q'' = -K q - D q' + f: K (N, nu, nu), D (N, nu, nu), f (N, nu).
 
@@ -154,29 +198,12 @@ def system(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, EI, E
     K = (theta_dot I1 + theta^2 I2) + 2 w3 theta Gy I1 + w3' Gy + w1 w2 Sxy - (w2^2 + w3^2) Ex - (w1^2 + w3^2) Ey
         + c1 S1 + c2 S2 + diag(Omega^2) + C theta I1;
     f_x = -[2 w2 l' m0 + (w2' + w1 w3)(r m0 + l m1)],  f_y = 2 w1 l' m0 + (w1' - w2 w3)(r m0 + l m1),
-    with theta = l'/l (the material moves axially at l', Eq. B1).
+    with theta = l'/l (the material moves axially at l', Eq. B1). Assembled from ``system_terms``.
     """
-    w1, w2, w3 = omega.T
-    wd1, wd2, wd3 = omega_dot.T
-    theta = l_dot / length
-    theta_dot = l_ddot / length - theta**2
-    Om = modal_frequencies(mats, EI, EJ, rho, length)
-    c = 2 * np.asarray(zeta, float) * Om
-    c1, c2 = axial_load(omega, length, l_ddot, r)
-    s = lambda a: a[:, None, None]  # noqa: E731
-    same = mats.same
-    K = (s(theta_dot) * same["I1"] + s(theta**2) * same["I2"] + s(2 * w3 * theta) * mats.gyro_I1
-         + s(wd3) * mats.gyro + s(w1 * w2) * mats.sym_xy + s(c1) * same["S1"] + s(c2) * same["S2"]
-         + c[:, :, None] * s(theta) * same["I1"])
-    idx = np.arange(mats.nu)
-    K[:, idx, idx] += Om**2 - (w2**2 + w3**2)[:, None] * mats.ex - (w1**2 + w3**2)[:, None] * mats.ey
-    D = s(2 * theta) * same["I1"] + s(2 * w3) * mats.gyro
-    D[:, idx, idx] += c
-    z = (r * mats.m0)[None, :] + length[:, None] * mats.m1[None, :]  # int phi Z dxi / 1, Z = r + l xi
-    fx = -(2 * (w2 * l_dot)[:, None] * mats.m0 + (wd2 + w1 * w3)[:, None] * z)
-    fy = 2 * (w1 * l_dot)[:, None] * mats.m0 + (wd1 - w2 * w3)[:, None] * z
-    f = mats.ex * fx + mats.ey * fy
-    return K, D, f
+    nu = mats.nu
+    R = np.tensordot(term_scalars(omega, omega_dot, length, l_dot, l_ddot, r),
+                     system_terms(mats, r, EI, EJ, rho, zeta), axes=1)
+    return -R[:, :, :nu], -R[:, :, nu : 2 * nu], R[:, :, 2 * nu]
 
 
 def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, rho, q, qd, qdd):

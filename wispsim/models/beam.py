@@ -7,10 +7,13 @@ integrated with the chain's fourth-order Magnus steps (``wispsim.integrate``).""
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..beam_modes import eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system
+from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
+                          system_terms, term_scalars)
 from ..inputs import ScenarioInputs
 from ..integrate import FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, step_exponentials, step_nodes
 from ..motion import SpinHistory
@@ -42,8 +45,27 @@ class Prepared:
         om_max = float(modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.array([self.plan.min_length])).max())
         self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(om_max, 1e-12))
-        xi = 1.0 - np.arange(SHAPE_SAMPLES) / SHAPE_SAMPLES
-        self.phi_samples, self.dphi_samples, _ = eigenfunctions(self.mats.beta, xi)
+        self.phi_samples, self.dphi_samples = _samples(self.nu)
+        self.active = self.active_coordinates()
+        a = np.concatenate([self.active, self.nu + self.active, [2 * self.nu]])
+        self.all_terms = system_terms(self.mats, self.r, self.EI, self.EJ, self.rho, self.zeta)
+        terms = self.all_terms[:, self.active][:, :, a]
+        self.used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))  # terms that act on the active coordinates
+        self.terms = terms[self.used].reshape(len(self.used), -1)
+
+    def active_coordinates(self) -> np.ndarray:
+        """The modal coordinates that can move. With omega_3 = 0 and one of omega_1, omega_2 zero at all
+        times, Eq. B5 has no coupling between the planes (Gy, Sxy terms vanish) and the plane whose
+        forcing (B8) is identically zero starts and stays at rest: only the other plane is integrated."""
+        spin = self.base.spin
+        rows = np.vstack([spin.omega_final[None, :], spin.table_omega.reshape(-1, 3)]) \
+            if spin.kind == "table" else spin.omega_final[None, :]
+        zero = np.all(rows == 0.0, axis=0)
+        every = np.arange(self.nu)
+        if not zero[2] or not (zero[0] or zero[1]):
+            return every
+        driven = (~zero[1]) * self.mats.ex + (~zero[0]) * self.mats.ey  # x by omega_2, y by omega_1 (Eq. B8)
+        return every[driven.astype(bool)]
 
     def input_timescale(self) -> float:
         """Shortest time over which omega(t) or l(t) change shape (as the chain's)."""
@@ -70,16 +92,29 @@ class Prepared:
         return system(self.mats, omega, omega_dot, length, l_dot, l_ddot, self.r, self.EI, self.EJ, self.rho,
                       self.zeta)
 
+    def rows(self, functions) -> np.ndarray:
+        """The rows [-K, -D, f] of Eq. B5 over the active coordinates at evaluated time functions,
+        (N, a, 2a + 1), from its affine form. einsum, not BLAS: a threaded gemm of this size waits
+        milliseconds for its threads on a loaded machine."""
+        a = len(self.active)
+        sc = term_scalars(*functions, self.r)[:, self.used]
+        return np.einsum("nc,ck->nk", sc, self.terms).reshape(len(sc), a, 2 * a + 1)
+
     def augmented(self, t) -> np.ndarray:
-        """A(t) of s' = A s, s = [q, q', 1] (as ``wispsim.integrate.augmented_matrices``)."""
-        K, D, f = self.system(t)
-        nu = self.nu
-        A = np.zeros((len(t), 2 * nu + 1, 2 * nu + 1))
-        A[:, :nu, nu : 2 * nu] = np.eye(nu)
-        A[:, nu : 2 * nu, :nu] = -K
-        A[:, nu : 2 * nu, nu : 2 * nu] = -D
-        A[:, nu : 2 * nu, 2 * nu] = f
+        """A(t) of s' = A s, s = [q, q', 1] over the active coordinates."""
+        a = len(self.active)
+        A = np.zeros((len(t), 2 * a + 1, 2 * a + 1))
+        A[:, :a, a : 2 * a] = np.eye(a)
+        A[:, a : 2 * a, :] = self.rows(self.time_functions(t))
         return A
+
+    def acceleration(self, functions, q, qd) -> np.ndarray:
+        """q'' from Eq. B5 at evaluated time functions (zero on the coordinates at rest)."""
+        act = self.active
+        z = np.concatenate([q[:, act], qd[:, act], np.ones((len(q), 1))], axis=1)
+        qdd = np.zeros_like(q)
+        qdd[:, act] = (self.rows(functions) * z[:, None, :]).sum(-1)
+        return qdd
 
     def initial_state(self) -> np.ndarray:
         nu = self.nu
@@ -112,13 +147,29 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
     yield from fast_windows(Prepared(inputs), chunk_points)
 
 
-def _propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
+PROPAGATION_BLOCK = 32
+
+
+def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    """States s_0 .. s_N of s_{i+1} = E_i s_i. Blocked: the products within blocks of 32 steps are
+    formed for all blocks at once, then one step per block is serial (a Python loop per step costs
+    more than the arithmetic for these small matrices)."""
+    N, n, _ = E.shape
+    B = PROPAGATION_BLOCK
+    nb = -(-N // B)
+    P = np.empty((nb, B, n, n))
+    pad = np.broadcast_to(np.eye(n), (nb * B - N, n, n))
+    Eb = np.concatenate([E, pad]).reshape(nb, B, n, n)
+    P[:, 0] = Eb[:, 0]
+    for j in range(1, B):
+        np.matmul(Eb[:, j], P[:, j - 1], out=P[:, j])
+    starts = np.empty((nb, n))
     s = s0
-    out = [s0]
-    for Ei in E:
-        s = Ei @ s
-        out.append(s)
-    return np.array(out)
+    for b in range(nb):
+        starts[b] = s
+        s = P[b, -1] @ s
+    inner = np.einsum("bjik,bk->bji", P, starts).reshape(nb * B, n)[:N]
+    return np.concatenate([s0[None, :], inner])
 
 
 def fast_windows(prep: Prepared, chunk_points: int | None):
@@ -126,7 +177,10 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     nodes = step_nodes(t_out, prep.breaks, prep.max_step)
     at = np.searchsorted(nodes, t_out)
     nu = prep.nu
-    s = prep.initial_state()
+    act = prep.active
+    a_ = len(act)
+    full = prep.initial_state()
+    s = np.concatenate([full[act], full[nu + act], [1.0]])
     bounds = [0, len(t_out) - 1] if chunk_points is None else \
         sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
     first = True
@@ -134,8 +188,9 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         i0, i1 = at[a], at[b]
         seg = nodes[i0 : i1 + 1]
         h = np.diff(seg)
-        E = step_exponentials(prep.augmented(seg[:-1] + GAUSS[0] * h), prep.augmented(seg[:-1] + GAUSS[1] * h), h)
-        states = _propagate(E, s)
+        A = prep.augmented(np.concatenate([seg[:-1] + GAUSS[0] * h, seg[:-1] + GAUSS[1] * h]))
+        E = step_exponentials(A[: len(h)], A[len(h) :], h)
+        states = propagate(E, s)
         if not np.all(np.isfinite(states)):
             bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
             raise DivergenceError(f"non-finite state at t = {seg[bad]:.6g} s")
@@ -143,7 +198,9 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         rows = at[a + (0 if first else 1) : b + 1] - i0
         times = t_out[a + (0 if first else 1) : b + 1]
         first = False
-        yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
+        q, qd = np.zeros((len(rows), nu)), np.zeros((len(rows), nu))
+        q[:, act], qd[:, act] = states[rows, :a_], states[rows, a_ : 2 * a_]
+        yield b / max(len(t_out) - 1, 1), outputs(prep, times, q, qd, "fast")
 
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:
@@ -168,26 +225,30 @@ def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result
     return outputs(prep, t_out, out[:, :nu], out[:, nu:], "reference")
 
 
-def modal_acceleration(prep: Prepared, t, q, qd) -> np.ndarray:
-    K, D, f = prep.system(t)
-    return f - np.einsum("nij,nj->ni", K, q) - np.einsum("nij,nj->ni", D, qd)
-
-
 def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
     """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope."""
-    omega, omega_dot, length, l_dot, l_ddot = prep.time_functions(t_out)
-    qdd = modal_acceleration(prep, t_out, q, qd)
+    functions = prep.time_functions(t_out)
+    omega, omega_dot, length, l_dot, l_ddot = functions
+    qdd = prep.acceleration(functions, q, qd)
     M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
     ex, ey = prep.mats.ex.astype(bool), prep.mats.ey.astype(bool)
     X, Y = q[:, ex], q[:, ey]
     x, y = X @ prep.phi_samples.T, Y @ prep.phi_samples.T
-    slope = np.arctan(np.hypot(X @ prep.dphi_samples.T, Y @ prep.dphi_samples.T).max(axis=1) / length)
+    slope = np.arctan(np.sqrt(((X @ prep.dphi_samples.T) ** 2 + (Y @ prep.dphi_samples.T) ** 2).max(axis=1)) / length)
     n = np.full(len(t_out), SHAPE_SAMPLES)
     return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=np.full(len(t_out), prep.r),
                   tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd,
                   x_particles=x, y_particles=y, omega=omega, switch_times=np.zeros(0),
                   deployment_duration=prep.plan.t_end, link_length=0.0, exit_offset=prep.r, model="continuum",
                   method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope, notes=unused_fields(prep.scenario))
+
+
+@lru_cache(maxsize=16)
+def _samples(nu: int):
+    """phi_k and phi_k' at the shape samples xi = 1, 1 - 1/n, ..., 1/n."""
+    xi = 1.0 - np.arange(SHAPE_SAMPLES) / SHAPE_SAMPLES
+    phi, dphi, _ = eigenfunctions(matrices(nu).beta, xi)
+    return phi, dphi
 
 
 def unused_fields(scenario: Scenario) -> list[str]:
