@@ -17,6 +17,7 @@ import numpy as np
 import panel as pn
 import param
 from panel.custom import JSComponent
+from views import shown
 
 
 def _nice(v: float) -> float:
@@ -71,8 +72,9 @@ class Beam3D:
             self.pane.param.update(scene=scene_for(r, k), frame=frame)
         else:
             self.pane.frame = frame
+        scale = r.summary["peak_tip_deflection_m"]
         self.caption.object = (f"<b>t = {r.t[i]:.0f} s</b> · l = {r.length[i]:.1f} m · n = {int(r.n_links[i])} links"
-                               f" · tip x₁ = {r.tip_x[i]:.3g} m, y₁ = {r.tip_y[i]:.3g} m")
+                               f" · tip x₁ = {shown(r.tip_x[i], scale)} m, y₁ = {shown(r.tip_y[i], scale)} m")
 
     def _on_change(self, *events):
         self._redraw(static=any(e.name in ("result", "exaggeration") for e in events))

@@ -1,28 +1,41 @@
 """Time-history plots and summary cards.
 
-Plain Bokeh figures over ``ColumnDataSource`` objects in ``pn.pane.Bokeh`` (ECOSYSTEM.md: a
-streamed CDS costs a fraction of a HoloViews DynamicMap + Buffer). A run clears the live source
-and ``.stream``s each window the solver yields; pinned runs and the nonlinear check are extra
-sources drawn dashed / dotted. One vertical ``Span`` per figure is the shared time cursor.
+Plain Bokeh figures over ``ColumnDataSource`` objects in ``pn.pane.Bokeh`` (a streamed CDS costs
+a fraction of a HoloViews DynamicMap + Buffer). A run clears the live source and ``.stream``s each
+window the solver yields; pinned runs, the nonlinear check and the continuous beam are extra
+sources drawn dashed / dotted / dash-dotted. One vertical ``Span`` per figure is the shared time
+cursor. ``TracePlots(state, live=False)`` builds the same figures once from the state, without
+panes or watchers (the downloadable report).
 """
 
 from __future__ import annotations
 
 import html
+import math
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, Span
+from bokeh.models import ColumnDataSource, HoverTool, Span, Title
 from bokeh.plotting import figure
 
 PIN_COLOURS = ("#7f7f7f", "#9467bd", "#8c564b", "#e377c2")
 LIVE = {"x": "#1f77b4", "y": "#d62728", "M": "#1b3a5c", "l": "#2ca02c"}
 NONLINEAR_COLOUR = "#ff7f0e"
+BEAM_COLOUR = "#17becf"
 FIG_KW = dict(sizing_mode="stretch_width", toolbar_location="right", tools="pan,box_zoom,wheel_zoom,reset,save",
               active_scroll=None)
 
 # thresholds of M / allowable for the card colour
 AMBER_FROM, RED_FROM = 0.8, 1.0
+# A value below this fraction of its quantity's scale is shown as 0: an exact zero computed in
+# double precision comes out ~1e-16 of the scale (x₁ = 4e-17 m beside y₁ = 1 m for a spin about b₁
+# alone), while any deflection a user could act on is far above 1e-9 of the largest one.
+ROUND_OFF = 1e-9
+
+
+def shown(value: float, scale: float, fmt: str = ".3g") -> str:
+    """``value`` formatted with ``fmt``, or "0" if it is round-off: |value| <= ROUND_OFF * |scale|."""
+    return "0" if abs(value) <= ROUND_OFF * abs(scale) else format(value, fmt)
 
 
 def _empty():
@@ -38,6 +51,8 @@ def _finish(fig, legend_items=None):
     fig.xaxis.axis_label = "t (s)"
     fig.title.text_font_size = "12pt"
     fig.toolbar.logo = None
+    for r in fig.renderers:  # nothing is ever selected or muted: "auto" draws the same without two
+        r.nonselection_glyph = r.muted_glyph = "auto"  # extra glyph models per line (page build time)
     if fig.legend:
         fig.legend.location = "top_left"
         fig.legend.click_policy = "hide"
@@ -49,16 +64,20 @@ def _finish(fig, legend_items=None):
 class TracePlots:
     """Tip deflection, root moment with the allowable line, boom length; shared x range and cursor."""
 
-    def __init__(self, state):
+    def __init__(self, state, live: bool = True):
         self.state = state
         self.src = ColumnDataSource(_empty(), name="live")
         self.nl_src = ColumnDataSource(_empty(), name="nonlinear")
+        self.beam_src = ColumnDataSource(_empty(), name="beam")
         self.pin_srcs = [ColumnDataSource(_empty(), name=f"pin{i}") for i in range(len(PIN_COLOURS))]
         self.allow_src = ColumnDataSource({"t": [0.0, 1.0], "A": [135.0, 135.0]}, name="allowable")
 
         self.f_tip = figure(height=230, title="Tip deflection x₁, y₁ (m)", y_axis_label="m", **FIG_KW)
         self.f_M = figure(height=230, title="Root bending moment M (N·m)", y_axis_label="N·m",
                           x_range=self.f_tip.x_range, **FIG_KW)
+        # the peak against the allowable on a line of its own: one title line was cut at 1280 px
+        self.M_note = Title(text="", text_font_size="10pt", text_font_style="normal")
+        self.f_M.add_layout(self.M_note, "above")
         self.f_len = figure(height=190, title="Boom outside length l (m)", y_axis_label="m",
                             x_range=self.f_tip.x_range, **FIG_KW)
         self.figs = (self.f_tip, self.f_M, self.f_len)
@@ -75,6 +94,10 @@ class TracePlots:
         self.nl_renderers = [self.f_tip.line("t", "tip_x", legend_label="x₁ nonlinear", **nl),
                              self.f_tip.line("t", "tip_y", legend_label="y₁ nonlinear", **nl),
                              self.f_M.line("t", "M", legend_label="M nonlinear", **nl)]
+        bm = dict(source=self.beam_src, line_color=BEAM_COLOUR, line_dash="dashdot", line_width=2, visible=False)
+        self.beam_renderers = [self.f_tip.line("t", "tip_x", legend_label="x₁ beam", **bm),
+                               self.f_tip.line("t", "tip_y", legend_label="y₁ beam", **bm),
+                               self.f_M.line("t", "M", legend_label="M beam", **bm)]
 
         rx = self.f_tip.line("t", "tip_x", source=self.src, line_color=LIVE["x"], line_width=2, legend_label="x₁")
         ry = self.f_tip.line("t", "tip_y", source=self.src, line_color=LIVE["y"], line_width=2, legend_label="y₁")
@@ -83,7 +106,8 @@ class TracePlots:
         # the allowable moment, drawn as data so the y range always includes it (the margin is visible)
         self.allow_r = self.f_M.line("t", "A", source=self.allow_src, line_color="#c0392b", line_dash="dashed",
                                      line_width=2, legend_label="allowable")
-        self._m_data_renderers = [rm] + [r[2] for r in self.pin_renderers] + [self.nl_renderers[2]]
+        self._m_data_renderers = ([rm] + [r[2] for r in self.pin_renderers] + [self.nl_renderers[2]]
+                                  + [self.beam_renderers[2]])
         for fig, rends, fmt in ((self.f_tip, [rx, ry], "@tip_x{0.0000} / @tip_y{0.0000} m"),
                                 (self.f_M, [rm], "@M{0.000} N·m"), (self.f_len, [rl], "@length{0.00} m")):
             fig.add_tools(HoverTool(renderers=rends, mode="vline", tooltips=[("t", "@t{0.0} s"), ("", fmt)]))
@@ -94,6 +118,14 @@ class TracePlots:
             fig.add_layout(span)
             _finish(fig)
         self._legend_visibility()
+        self._gen = None
+        self._fresh = False
+        if not live:  # a snapshot of what the user sees now
+            self._on_result()
+            self._on_pins()
+            self._on_nonlinear()
+            self._on_beam()
+            return
         self.panes = [pn.pane.Bokeh(f, sizing_mode="stretch_width") for f in self.figs]
 
         state.param.watch(self._on_started, "started")
@@ -102,8 +134,7 @@ class TracePlots:
         state.param.watch(self._on_cursor, "cursor")
         state.param.watch(self._on_pins, "pinned")
         state.param.watch(self._on_nonlinear, "nonlinear_result")
-        self._gen = None
-        self._fresh = False
+        state.param.watch(self._on_beam, "beam_result")
         if state.result is not None:
             self._on_result()
 
@@ -144,9 +175,9 @@ class TracePlots:
             a = s["allowable_root_moment_Nm"]
             self.allow_src.data = {"t": [float(r.t[0]), float(r.t[-1])], "A": [a, a]}
             margin = 1.0 - s["root_moment_ratio"]
-            self.f_M.title.text = (f"Root moment M (N·m) · peak {100 * s['root_moment_ratio']:.1f} % of "
-                                   f"allowable {a:g} · margin {100 * margin:.0f} %")
-            self.f_M.title.text_color = "#c0392b" if margin < 0 else "#222222"
+            self.M_note.text = (f"peak {100 * s['root_moment_ratio']:.1f} % of the allowable {a:g} N·m · "
+                                f"margin {100 * margin:.0f} %")
+            self.M_note.text_color = "#c0392b" if margin < 0 else "#222222"
         self._gen = self.state.generation
         self._on_cursor()
 
@@ -181,23 +212,39 @@ class TracePlots:
                 item.visible = any(r.visible for r in item.renderers)
 
     def _on_nonlinear(self, *_):
-        r = self.state.nonlinear_result
+        self._overlay(self.state.nonlinear_result, self.nl_src, self.nl_renderers)
+
+    def _on_beam(self, *_):
+        self._overlay(self.state.beam_result, self.beam_src, self.beam_renderers)
+
+    def _overlay(self, r, src, renderers):
+        """Draw the overlay run ``r`` (None: hide it)."""
         with pn.io.unlocked():
-            if r is None:
-                self.nl_src.data = _empty()
-                for rend in self.nl_renderers:
-                    rend.visible = False
-                self._legend_visibility()
-                return
-            self.nl_src.data = _rows(r)
-            for rend in self.nl_renderers:
-                rend.visible = True
+            src.data = _empty() if r is None else _rows(r)
+            for rend in renderers:
+                rend.visible = r is not None
             self._legend_visibility()
 
 
 def _card(title: str, value: str, sub: str = "", kind: str = "neutral") -> str:
     return (f'<div class="ws-card ws-{kind}"><div class="ws-card-title">{html.escape(title)}</div>'
             f'<div class="ws-card-value">{value}</div><div class="ws-card-sub">{sub}</div></div>')
+
+
+MODEL_NAMES = {"linear": "paper's chain", "continuum": "continuous beam", "nonlinear": "nonlinear chain"}
+
+
+def _versus_beam(result, key: str, beam_key: str, unit: str) -> str:
+    """A chain run's difference from the continuous beam on the same scenario (its summary's
+    ``discretization_error``: chain / beam - 1), or "" where the summary has none."""
+    s = result.summary
+    err = (s.get("discretization_error") or {}).get(key)
+    if err is None or not math.isfinite(err) or beam_key not in s:
+        return ""
+    pct = 100.0 * err
+    text = f"{pct:+.1f}" if abs(pct) < 9.95 else f"{pct:+.0f}"
+    return (f'<div class="ws-disc">chain L = {result.link_length:g} m: <b>{text.replace("-", "−")} %</b> '
+            f'{"over" if err >= 0 else "under"} the continuous beam ({s[beam_key]:.4g} {unit})</div>')
 
 
 def summary_html(result, running: bool = False, progress: float = 0.0) -> str:
@@ -208,20 +255,27 @@ def summary_html(result, running: bool = False, progress: float = 0.0) -> str:
     ratio = s["root_moment_ratio"]
     kind = "red" if ratio >= RED_FROM else ("amber" if ratio >= AMBER_FROM else "green")
     valid = s["linear_valid"]
+    tip = s["peak_tip_deflection_m"]
     cards = [
-        _card("Peak tip deflection", f'<span class="ws-peak-tip">{s["peak_tip_deflection_m"]:.4g}</span> m',
-              f'|x₁| {s["peak_tip_x_m"]:.3g} m, |y₁| {s["peak_tip_y_m"]:.3g} m · t = {s["peak_tip_deflection_time_s"]:.0f} s'),
+        _card("Peak tip deflection", f'<span class="ws-peak-tip">{tip:.4g}</span> m',
+              f'|x₁| <span class="ws-peak-x">{shown(s["peak_tip_x_m"], tip)}</span> m, '
+              f'|y₁| <span class="ws-peak-y">{shown(s["peak_tip_y_m"], tip)}</span> m · '
+              f't = {s["peak_tip_deflection_time_s"]:.0f} s'
+              + _versus_beam(result, "tip_deflection", "beam_peak_tip_deflection_m", "m")),
         _card("Peak root moment M", f'<span class="ws-peak-M">{s["peak_root_moment_Nm"]:.4g}</span> N·m',
               f'<b>{100 * ratio:.1f} %</b> of allowable {s["allowable_root_moment_Nm"]:g} N·m · '
-              f't = {s["peak_root_moment_time_s"]:.0f} s', kind),
+              f't = {s["peak_root_moment_time_s"]:.0f} s'
+              + _versus_beam(result, "root_moment", "beam_peak_root_moment_Nm", "N·m"), kind),
         _card("Linear validity", "valid" if valid else "check nonlinear",
-              f'max link rotation {s["peak_link_rotation_rad"]:.3g} rad (limit {s["linear_validity_limit_rad"]:g})',
+              f'{"largest slope of the beam" if s["model"] == "continuum" else "max link rotation"} '
+              f'{s["peak_link_rotation_rad"]:.3g} rad (limit {s["linear_validity_limit_rad"]:g})',
               "green" if valid else "amber"),
         _card("Deployment", f'<span class="ws-duration">{s["deployment_duration_s"]:.0f}</span> s',
               f'{result.scenario.deployment["operation"]} → final l = {s["final_length_m"]:.4g} m · '
               f'{s["stage_switches"]} stage switches'),
         _card("Compute", f'{1000 * s["compute_time_s"]:.0f} ms',
-              f'{len(result.t)} outputs · {s["model"]} / {s["method"]}'),
+              f'{len(result.t)} outputs · <span class="ws-model">{MODEL_NAMES.get(s["model"], s["model"])}</span>'
+              f' / {s["method"]}'),
     ]
     flags = "".join(f'<li>{html.escape(f)}</li>' for f in s["flags"])
     flag_html = f'<ul class="ws-flags">{flags}</ul>' if flags else ""

@@ -49,3 +49,81 @@ def test_a_field_error_appears_under_its_widget_and_goes_away():
     assert set(controls.errors) == {p for p in state.errors if p in controls.containers}
     state.final_length_m = 150.0
     assert not pane.visible and pane.object == ""
+
+
+def _text(html_text: str) -> str:
+    import re
+    return re.sub(r"<[^>]+>", "", html_text)
+
+
+def test_round_off_is_shown_as_zero_relative_to_the_largest_deflection():
+    load_main()
+    import views
+    from state import AppState
+
+    state = AppState()
+    state.run_sync()
+    r = state.result  # Fig. 1: a spin about b₁ alone, x₁ is zero up to round-off
+    assert 0 < r.summary["peak_tip_x_m"] < 1e-12 * r.summary["peak_tip_y_m"]
+    text = _text(views.summary_html(r))
+    assert "|x₁| 0 m" in text and f"|y₁| {r.summary['peak_tip_y_m']:.3g} m" in text
+    assert views.shown(2e-9, 1.0) == "2e-09" and views.shown(-1e-9, 1.0) == "0" and views.shown(0.0, 0.0) == "0"
+
+
+def test_chain_cards_say_how_far_the_chain_is_from_the_continuous_beam():
+    load_main()
+    import views
+    from state import AppState
+
+    state = AppState()
+    state.run_sync()
+    chain = wispsim.simulate(wispsim.preset("fig1")).summary
+    beam = wispsim.simulate(wispsim.preset("fig1").with_overrides({"model": "continuum"})).summary
+    text = _text(views.summary_html(state.result))
+    for key in ("peak_tip_deflection_m", "peak_root_moment_Nm"):
+        pct = 100 * (chain[key] / beam[key] - 1)
+        assert f"chain L = 5 m: +{pct:.0f} % over the continuous beam ({beam[key]:.4g}" in text
+    state.model = "continuum"
+    text = _text(views.summary_html(state.result))
+    assert "over the continuous beam" not in text and "continuous beam / " in text
+    assert "largest slope of the beam" in text
+
+
+def test_the_link_length_is_disabled_for_the_beam_and_the_overlay_for_a_beam_run():
+    main = load_main()
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    assert not controls.widgets["link_length_m"].disabled
+    state.model = "continuum"
+    assert controls.widgets["link_length_m"].disabled and controls.inputs["link_length_m"].disabled
+    assert "unused" in controls.widgets["link_length_m"].label
+    state.load_scenario(wispsim.preset("fig4").with_overrides({"model": "nonlinear"}), run=False)
+    assert state.model == "nonlinear" and "nonlinear" in controls.widgets["model"].options.values()
+    state.load_preset("fig1", run=False)
+    assert state.model == "linear" and not controls.widgets["link_length_m"].disabled
+
+
+def test_the_report_is_one_html_file_of_the_shown_run():
+    import html as html_mod
+    import re
+
+    load_main()
+    from report import report_html
+    from state import AppState
+
+    state = AppState()
+    assert report_html(state) == ""  # nothing shown yet
+    state.run_sync()
+    state.overlay_beam = True
+    state.pin()
+    text = report_html(state)
+    pre = re.search(r'<pre class="ws-report-scenario">(.*?)</pre>', text, re.S).group(1)
+    assert wispsim.Scenario.from_json(html_mod.unescape(pre).encode()) == wispsim.preset("fig1")
+    ref = wispsim.simulate(wispsim.preset("fig1")).summary
+    assert f'<span class="ws-peak-M">{ref["peak_root_moment_Nm"]:.4g}</span>' in text
+    assert f"wispsim {wispsim.__version__}" in text
+    assert text.count('"name":"Figure"') == 3  # the three plots in the embedded document
+    assert "M beam" in text and "pin 1" in text  # the overlays on screen are in it
+    assert not re.findall(r"""<(?:script|link|img|iframe)\b[^>]*(?:src|href)\s*=""", text)  # all inline

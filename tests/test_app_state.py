@@ -63,7 +63,7 @@ def test_invalid_input_names_the_field_and_keeps_the_previous_result(st):
     assert st.result is good and st.generation == gen
     assert st.message_kind == "danger"
     st.final_length_m = 150.0
-    assert st.errors == {} and st.result is not good
+    assert st.errors == {} and st.generation == gen + 1 and st.scenario == wispsim.preset("fig1")
 
 
 def test_modes_error_goes_next_to_nu(st):
@@ -277,3 +277,37 @@ def test_sessions_are_independent():
     b.run_sync()
     a.omega1_deg_s = 2.0
     assert b.omega1_deg_s == pytest.approx(1.0) and b.scenario == wispsim.preset("fig1")
+
+
+# ---- the continuous beam ----------------------------------------------------------------------------
+def test_the_continuous_beam_is_a_model_choice_and_presets_stay_the_chain(st):
+    st.model = "continuum"
+    beam = wispsim.preset("fig1").with_overrides({"model": "continuum", "name": "fig1-modified"})
+    assert st.errors == {} and st.scenario == beam
+    assert st.result.summary["model"] == "continuum"
+    assert st.result.summary["peak_root_moment_Nm"] == wispsim.simulate(beam).summary["peak_root_moment_Nm"]
+    assert any("link_length_m" in f and "not used" in f for f in st.result.summary["flags"])
+    assert json.loads(st.url_query()["s"])["model"] == "continuum"
+    st.preset = "fig2"
+    assert st.model == "linear" and st.scenario == wispsim.preset("fig2")
+
+
+def test_chain_runs_carry_the_beams_peaks_and_the_overlay_is_the_beam_on_the_same_scenario(st):
+    s = st.result.summary
+    beam = wispsim.simulate(wispsim.preset("fig1").with_overrides({"model": "continuum"})).summary
+    assert s["beam_peak_root_moment_Nm"] == beam["peak_root_moment_Nm"]
+    assert s["discretization_error"]["root_moment"] == pytest.approx(
+        s["peak_root_moment_Nm"] / beam["peak_root_moment_Nm"] - 1, rel=1e-12)
+    assert st.beam_result is None  # off by default: no extra work per update
+    st.overlay_beam = True
+    assert st.beam_result.summary["model"] == "continuum"
+    assert st.beam_result.summary["peak_root_moment_Nm"] == beam["peak_root_moment_Nm"]
+    assert np.array_equal(st.beam_result.t, st.result.t)
+    st.omega1_deg_s = 2.0  # the overlay follows the scenario
+    assert st.beam_result.scenario == st.scenario.with_overrides({"model": "continuum"})
+    st.model = "continuum"  # a beam run has no beam overlay
+    assert st.result.summary["model"] == "continuum" and st.beam_result is None
+    st.model = "linear"
+    assert st.beam_result is not None
+    st.overlay_beam = False
+    assert st.beam_result is None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import html
 import io
 import json
 import re
@@ -16,8 +17,8 @@ import zlib
 
 import pytest
 from conftest import AppPage
-from harness import (install_probe, omega1_peak, preset_peak, probe_result, reset_probe, shown_peak,
-                     watch_summary)
+from harness import (FIND_BY_CLASS_JS, install_probe, omega1_peak, preset_peak, probe_result, reset_probe,
+                     shown_peak, watch_summary)
 
 import wispsim
 
@@ -302,3 +303,116 @@ def test_library_save_and_load(app, browser, server):
     app.page.get_by_text("Single run", exact=True).first.click()
     app.wait_peak_is(peak2)
     assert app.errors() == []
+
+
+LAYOUT_JS = "() => { " + FIND_BY_CLASS_JS + """
+  const box = (e) => { const r = e.getBoundingClientRect(); return {left: r.left, right: r.right, top: r.top,
+                                                                      bottom: r.bottom}; };
+  const all = (root, sel) => [...root.querySelectorAll(sel),
+      ...[...root.querySelectorAll('*')].filter(e => e.shadowRoot).flatMap(e => all(e.shadowRoot, sel))];
+  const ctx = document.createElement('canvas').getContext('2d');
+  const titles = [];  // each plot title's drawn extent against its figure's canvas
+  for (const v of Bokeh.index.all_views()) {
+    if (v.model.type !== 'Title' || !v.model.text || !v.parent.el.checkVisibility()) continue;
+    const m = v.model;
+    ctx.font = `${m.text_font_style} ${m.text_font_size} ${m.text_font}`;
+    titles.push({text: m.text, right: v.bbox.left + ctx.measureText(m.text).width, canvas: v.parent.bbox.right});
+  }
+  const plots = [...Bokeh.index.all_views()].filter(v => v.model.type === 'Figure' && v.el.checkVisibility()
+      && /^(Tip deflection|Root bending|Boom outside)/.test(v.model.title.text)).map(v => box(v.el));
+  const main = document.getElementById('main');
+  const player = findByClass(document, 'ws-player');
+  return {page: [document.documentElement.scrollWidth, window.innerWidth], main: [main.scrollWidth, main.clientWidth],
+          titles, plots, view3d: box(findByClass(document, 'ws-beam3d-canvas')), player: box(player),
+          buttons: all(player.shadowRoot, 'button').map(box)};
+}"""
+
+
+def test_layout_reflows_at_820px_and_titles_fit_at_1280px(app):
+    """At 1280 px every plot title fits its canvas; at 820 px (half a laptop screen) nothing runs
+    past the window: the 3D view goes below the plots and the Player's buttons stay inside it."""
+    app.page.set_viewport_size({"width": 1280, "height": 900})
+    app.open()
+    wide = app.page.evaluate(LAYOUT_JS)
+    assert len(wide["plots"]) == 3 and len(wide["titles"]) == 4, wide["titles"]
+    for t in wide["titles"]:
+        assert t["right"] <= t["canvas"], t  # not cut ("... margin 9")
+    assert wide["view3d"]["left"] >= max(p["right"] for p in wide["plots"]) - 1  # side by side at 1280
+    app.page.set_viewport_size({"width": 820, "height": 900})
+    app.page.wait_for_timeout(1500)  # Bokeh re-lays out on resize
+    narrow = app.page.evaluate(LAYOUT_JS)
+    assert narrow["page"][0] <= narrow["page"][1], narrow["page"]  # no sideways scroll of the page
+    assert narrow["main"][0] <= narrow["main"][1], narrow["main"]  # nor of the main area
+    assert narrow["view3d"]["top"] >= max(p["bottom"] for p in narrow["plots"]) - 1  # the 3D view below
+    for p in narrow["plots"]:
+        assert p["right"] <= 820
+    for t in narrow["titles"]:
+        assert t["right"] <= t["canvas"], t
+    assert narrow["buttons"] and max(b["right"] for b in narrow["buttons"]) <= narrow["player"]["right"] + 0.5
+    assert app.errors() == [], app.errors()
+
+
+def test_report_download_is_one_offline_file_of_what_is_shown(app, browser, tmp_path):
+    """The report: the scenario, the summary cards with the core's peaks, the three plots, model and
+    version, in one HTML file that renders with no network and no server."""
+    app.open()
+    with app.page.expect_download(timeout=UPDATE_TIMEOUT_MS) as dl:
+        app.page.locator(".ws-dl-report button, .ws-dl-report a").first.click()
+    assert dl.value.suggested_filename == "wispsim-fig1-report.html"
+    path = tmp_path / "report.html"
+    dl.value.save_as(path)
+    text = path.read_text(encoding="utf-8")
+    ref = wispsim.simulate(wispsim.preset("fig1")).summary
+    pre = re.search(r'<pre class="ws-report-scenario">(.*?)</pre>', text, re.S).group(1)
+    assert wispsim.Scenario.from_json(html.unescape(pre).encode()) == wispsim.preset("fig1")
+    assert f'<span class="ws-peak-M">{ref["peak_root_moment_Nm"]:.4g}</span>' in text
+    assert f'<span class="ws-peak-tip">{ref["peak_tip_deflection_m"]:.4g}</span>' in text
+    assert f"wispsim {wispsim.__version__}" in text and "paper&#x27;s chain" in text
+    # nothing to fetch (Bokeh's inlined code holds a CDN address for MathJax, used only for math text)
+    assert not re.findall(r"""<(?:script|link|img|iframe)\b[^>]*(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", text)
+    offline = browser.new_page()
+    fetched = []
+
+    def only_the_file(route):
+        if route.request.url == path.as_uri():
+            return route.continue_()
+        fetched.append(route.request.url)
+        return route.abort()
+
+    offline.route("**/*", only_the_file)
+    errors = []
+    offline.on("pageerror", lambda e: errors.append(str(e)))
+    offline.goto(path.as_uri())
+    figures = "[...Bokeh.index.all_views()].filter(v => v.model.type === 'Figure')"
+    offline.wait_for_function(f"() => window.Bokeh && Bokeh.index && {figures}.length === 3", timeout=UPDATE_TIMEOUT_MS)
+    titles = offline.evaluate(f"() => {figures}.map(v => v.model.title.text)")
+    assert sorted(titles) == ["Boom outside length l (m)", "Root bending moment M (N·m)", "Tip deflection x₁, y₁ (m)"]
+    assert fetched == [] and errors == []
+    offline.close()
+
+
+def test_the_continuous_beam_as_a_model_and_as_an_overlay(app):
+    """A chain run says how far it is from the continuous beam; choosing the beam shows the core's
+    continuum numbers with the link length unused; the overlay draws the beam's curves."""
+    beam_scn = wispsim.preset("fig1").with_overrides({"model": "continuum"})
+    beam = wispsim.simulate(beam_scn).summary
+    chain = wispsim.simulate(wispsim.preset("fig1")).summary
+    app.open()
+    pct = 100 * chain["discretization_error"]["root_moment"]
+    want = f"chain L = 5 m: +{pct:.0f} % over the continuous beam ({beam['peak_root_moment_Nm']:.4g} N·m)"
+    assert app.page.get_by_text(want).count() == 1
+    app.page.locator(".ws-w-model select").first.select_option(label="continuous beam (docs/model.md)")
+    app.wait_peak_is(f"{beam['peak_root_moment_Nm']:.4g}")
+    assert app.text(".ws-peak-tip") == f"{beam['peak_tip_deflection_m']:.4g}"
+    assert app.text(".ws-model") == "continuous beam"
+    assert app.page.locator(".ws-disc").count() == 0
+    assert app.page.locator(".ws-w-link_length_m input").first.is_disabled()
+    assert len(app.source("live")["t"]) == len(wispsim.simulate(beam_scn).t)
+    app.page.locator(".ws-w-model select").first.select_option(label="paper's chain (Eqs. 8–32)")
+    app.wait_peak_is(preset_peak("fig1"))
+    app.page.locator(".ws-overlay-beam input").first.check()
+    app.page.wait_for_function("() => { for (const m of Bokeh.documents[0].all_models) if (m.name === 'beam') "
+                               "{ const t = m.data instanceof Map ? m.data.get('t') : m.data.t; return t.length > 0; }"
+                               " return false; }", timeout=UPDATE_TIMEOUT_MS)
+    assert max(app.source("beam")["M"]) == pytest.approx(beam["peak_root_moment_Nm"], rel=1e-12)
+    assert app.errors() == [], app.errors()
