@@ -237,12 +237,12 @@ class SweepView(pn.viewable.Viewer):
         self._shown_spec = None  # the spec whose full table the maps hold; later records go as patches
         self._shown: set[int] = set()
         self._contour_key = None
-        self.source = ColumnDataSource({k: [] for k in COLUMNS})
-        self.contour = ColumnDataSource({"xs": [], "ys": []})
+        self.source = ColumnDataSource({k: [] for k in COLUMNS}, name="sweep_cells")
+        self.contour = ColumnDataSource({"xs": [], "ys": []}, name="sweep_boundary")
         self.ratio_mapper = LinearColorMapper(palette=list(RATIO_PALETTE), low=0.0, high=2.0, nan_color=NAN_COLOR,
                                               high_color="#67001f")
         self.deflection_mapper = LinearColorMapper(palette=DEFLECTION_PALETTE, low=0.0, high=1.0, nan_color=NAN_COLOR)
-        self.ratio_fig = self._heatmap("Peak root moment / allowable (black: M = allowable × margin)", "ratio",
+        self.ratio_fig = self._heatmap("Peak M / allowable (line: allowable × margin)", "ratio",
                                        self.ratio_mapper)
         self.ratio_fig.multi_line("xs", "ys", source=self.contour, line_color="black", line_width=3)
         self.deflection_fig = self._heatmap("Peak tip deflection (m)", "deflection", self.deflection_mapper)
