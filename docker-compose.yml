@@ -1,12 +1,14 @@
 # wispsim for a team: the dashboard, and (profile "sweeps") a Dask scheduler and workers from the
-# same image. docs/docker.md explains every setting.
-#   docker compose up -d --build
-#   WISPSIM_DASK_SCHEDULER=tcp://dask-scheduler:8786 docker compose --profile sweeps up -d --build
-name: wispsim
+# same image. docs/docker.md explains every setting. Works with compose v2 (`docker compose`) and v1
+# (`docker-compose` 1.29, which refuses a top-level `name:`: the project is named by -p or the folder).
+#   docker compose -p wispsim up -d --build
+#   WISPSIM_DASK_SCHEDULER=tcp://dask-scheduler:8786 docker compose -p wispsim --profile sweeps up -d --build
 
 x-image: &image
-  image: wispsim:latest
-  build: .              # every service names the same build, so whichever starts first builds it
+  image: "${WISPSIM_IMAGE:-wispsim:latest}"
+  build:                # every service names the same build, so whichever starts first builds it
+    context: .
+    args: [PYTHON_IMAGE]  # passed on only when set in the environment; else the Dockerfile's base
   init: true            # tini as PID 1: forwards SIGTERM, reaps children
   stop_grace_period: 30s  # a server that has held many sessions can take more than 10 s to exit
   restart: unless-stopped
@@ -35,7 +37,7 @@ services:
     expose: ["8786", "8787"]
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8787/health', timeout=8)"]
-      interval: 30s
+      interval: 10s     # the workers wait for the first passing check
       timeout: 10s
       start_period: 30s
       retries: 3

@@ -1,5 +1,7 @@
-"""The Docker image, checked without a Docker engine (issue 5).
+"""The Docker image: static checks, the serve command in the dev venv, and (marked ``docker``) the
+image built and run by a real Docker engine.
 
+Without an engine:
 - hadolint passes at warning level;
 - the Dockerfile (parsed with dockerfile-parse) has a pinned slim base, a numeric non-root USER, an
   exec-form HEALTHCHECK on the liveness endpoint, EXPOSE 5006, and installs the lock file;
@@ -8,7 +10,15 @@
   the image's files (the final stage's COPYs, laid out in a temporary WORKDIR): the health check
   passes, the page and every resource it references load from this server (no external hosts),
   a websocket from a foreign origin is refused (403) and one from the default origin is accepted
-  (101), and SIGTERM stops the whole process group within a few seconds.
+  (101), and SIGTERM stops the whole process group within docker stop's 10 s.
+
+With an engine (``docker`` marker; the image is built once per session from a clean export of the
+committed HEAD, on ``$WISPSIM_DOCKER_BASE`` as the base image when set): the container turns
+healthy, runs as uid 10001, serves the page with no external host, refuses a foreign websocket
+origin, keeps the library on its named volume across ``docker rm``, stops with exit code 0 within
+10 s with a session open, and exits non-zero with the reason in ``docker logs`` on a bad setting;
+sign-in guards the page but not the health check; parquet output says what is missing; the compose
+file's ``sweeps`` profile runs a sweep from the dashboard container on the two workers.
 """
 
 from __future__ import annotations
@@ -425,7 +435,7 @@ def test_image_serve_command_end_to_end(image_server):
     rc = proc.wait(timeout=10)
     took = time.monotonic() - t0
     assert rc == 0, f"exit code {rc} after SIGTERM:\n{_log(image_server)}"
-    assert took < 5, f"took {took:.1f} s to stop"
+    assert took < 10, f"took {took:.1f} s to stop (docker stop's default grace period is 10 s)"
     with pytest.raises(ProcessLookupError):
         os.killpg(proc.pid, 0)
     assert "Traceback" not in _log(image_server), _log(image_server)
@@ -437,7 +447,8 @@ def test_compose_file_structure():
     spec = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
     services = spec["services"]
     dash = services["dashboard"]
-    assert dash["build"] == "." and dash["init"] is True
+    assert dash["build"]["context"] == "." and dash["init"] is True
+    assert "name" not in spec, "compose v1 (Debian's 1.29) refuses a top-level name:"
     assert "wispsim-library:/data" in dash["volumes"] and "wispsim-library" in spec["volumes"]
     assert any(p.endswith(":5006") for p in dash["ports"])
     assert "*" not in dash["environment"]["WISPSIM_ALLOW_WEBSOCKET_ORIGIN"]
@@ -448,3 +459,256 @@ def test_compose_file_structure():
     assert sched["command"][:2] == ["dask", "scheduler"] and "8786" in sched["command"]
     assert worker["command"][:3] == ["dask", "worker", "tcp://dask-scheduler:8786"]
     assert "/health" in " ".join(sched["healthcheck"]["test"])
+
+
+# ------------------------------------------------------------------------------------------------
+# With a real Docker engine
+# ------------------------------------------------------------------------------------------------
+BASE_IMAGE = os.environ.get("WISPSIM_DOCKER_BASE")  # a local base image in place of the Dockerfile's
+TAG = "wispsim:pytest"
+TIMINGS = ROOT / "test-artifacts" / "docker-timings.txt"
+
+
+def _docker(*args, check=True, timeout=180, **kw) -> subprocess.CompletedProcess:
+    proc = subprocess.run(["docker", *args], capture_output=True, text=True, timeout=timeout, **kw)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"docker {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+def _engine_or_skip():
+    if shutil.which("docker") is None:
+        reason = "no docker client on PATH"
+    else:
+        try:
+            r = subprocess.run(["docker", "info", "--format", "{{.ServerVersion}}"], capture_output=True, text=True,
+                               timeout=30)
+            reason = None if r.returncode == 0 else f"no Docker engine answers (docker info: {r.stderr.strip()[:200]})"
+        except subprocess.TimeoutExpired:
+            reason = "no Docker engine answers (docker info timed out)"
+    if reason and os.environ.get("WISPSIM_REQUIRE_DOCKER") == "1":
+        pytest.fail(f"{reason}, and WISPSIM_REQUIRE_DOCKER=1")
+    if reason:
+        pytest.skip(reason)
+
+
+def _timing(line: str):
+    TIMINGS.parent.mkdir(exist_ok=True)
+    with open(TIMINGS, "a") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
+
+
+@pytest.fixture(scope="session")
+def image(tmp_path_factory):
+    """The image built once per session from a clean export of HEAD (what is committed, nothing else);
+    test processes running side by side take turns (a file lock), the later ones hitting the cache."""
+    import fcntl
+
+    _engine_or_skip()
+    src = tmp_path_factory.mktemp("checkout")
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, timeout=60)
+    if archive.returncode:
+        pytest.skip(f"not a git checkout, nothing committed to build: {archive.stderr.decode()[:200]}")
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive.stdout, check=True, timeout=60)
+    args = ["build", "-q", "-t", TAG] + (["--build-arg", f"PYTHON_IMAGE={BASE_IMAGE}"] if BASE_IMAGE else [])
+    with open("/tmp/wispsim-docker-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        t0 = time.monotonic()
+        _docker(*args, str(src), timeout=1800)
+        took = time.monotonic() - t0
+    size = int(_docker("image", "inspect", "-f", "{{.Size}}", TAG).stdout)
+    venv = _docker("run", "--rm", TAG, "du", "-sm", "/opt/venv").stdout.split()[0]
+    _timing(f"build {took:.0f} s (base {BASE_IMAGE or 'from the Dockerfile'}), image {size / 1e6:.0f} MB, "
+            f"/opt/venv {venv} MB")
+    return {"tag": TAG, "src": src}
+
+
+def _name(what: str) -> str:
+    return f"wispsim-pytest-{os.getpid()}-{what}"
+
+
+def _wait_healthy(name: str, timeout: float = 120) -> float:
+    t0 = time.monotonic()
+    while True:
+        state = _docker("inspect", "-f", "{{.State.Status}} {{.State.Health.Status}}", name).stdout.split()
+        if state[0] != "running":
+            pytest.fail(f"container {state[0]}:\n{_docker('logs', name, check=False).stderr}")
+        if state[1] == "healthy":
+            return time.monotonic() - t0
+        if time.monotonic() - t0 > timeout:
+            pytest.fail(f"not healthy after {timeout} s ({state[1]}):\n{_docker('logs', name, check=False).stderr}")
+        time.sleep(0.5)
+
+
+def _run_dashboard(image, name: str, port: int, *extra: str) -> float:
+    """Start the image's own CMD detached (health checked every 2 s instead of 30 s); seconds to healthy."""
+    _docker("run", "-d", "--init", "--name", name, "-p", f"127.0.0.1:{port}:5006", "--health-interval", "2s",
+            "-e", f"WISPSIM_ALLOW_WEBSOCKET_ORIGIN=127.0.0.1:{port}", *extra, image["tag"])
+    return _wait_healthy(name)
+
+
+def _ws_open(port: int, origin: str, token: str) -> tuple[int, socket.socket]:
+    """A websocket handshake whose connection is left open (a session the server must close on stop)."""
+    key = base64.b64encode(os.urandom(16)).decode()
+    s = socket.create_connection(("127.0.0.1", port), timeout=30)
+    s.sendall((f"GET /app/ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: {origin}\r\n"
+               f"Sec-WebSocket-Protocol: bokeh, {token}\r\n\r\n").encode())
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = s.recv(4096)
+        if not chunk:
+            break
+        data += chunk
+    return int(data.split()[1]), s
+
+
+@pytest.mark.docker
+def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(image, tmp_path):
+    from wispsim import preset
+    from wispsim.library import LibraryStore
+
+    port, vol = _free_port(), _name("data")
+    first, second = _name("first"), _name("second")
+    sockets = []
+    try:
+        healthy_after = _run_dashboard(image, first, port, "-v", f"{vol}:/data")
+
+        # not root: the processes, and what they write to the volume
+        assert _docker("exec", first, "id", "-u").stdout.strip() == "10001"
+        assert _docker("exec", first, "stat", "-c", "%u", "/proc/1").stdout.strip() == "10001"
+        assert _docker("exec", first, "sh", "-c", "touch /data/probe && stat -c %u:%g /data/probe").stdout.strip() \
+            == "10001:10001"
+
+        # the page, through Docker's port mapping: every resource from this server
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=90) as r:
+            assert r.status == 200
+            html = r.read().decode()
+        hosts = set(re.findall(r"(?:https?:)?//([A-Za-z0-9.-]+\.[A-Za-z]{2,})[/:\"']", html)) - {"www.w3.org"}
+        assert not hosts, f"the page references external hosts: {sorted(hosts)}"
+        for ref in re.findall(r"(?:src|href)=\"([^\"]+)\"", html):
+            if not ref.startswith(("data:", "#")):
+                with urllib.request.urlopen(urllib.parse.urljoin(f"http://127.0.0.1:{port}/app", ref), timeout=30) as r:
+                    assert r.status == 200, ref
+        token = re.search(r'"token":\s*"([^"]+)"', html).group(1)
+
+        # websocket origins
+        status, head = _ws_handshake(port, "http://evil.example", token)
+        assert status == 403, head
+        status, sock = _ws_open(port, f"http://127.0.0.1:{port}", token)
+        sockets.append(sock)
+        assert status == 101
+
+        # parquet output needs the optional pyarrow, which the image leaves out: said so, exit 2
+        spec = (ROOT / "examples" / "sweep_duration_spin.json").read_text()
+        r = _docker("exec", "-i", first, "wispsim", "sweep", "/dev/stdin", "--out", "/tmp/x.parquet", "--workers", "0",
+                    input=spec, check=False)
+        assert r.returncode == 2 and "parquet output needs pyarrow" in r.stderr, r.stderr
+
+        # a library entry (a backup made by this checkout's code, imported by the image's CLI)
+        store = LibraryStore(str(tmp_path / "lib.sqlite3"))
+        store.save("kept across containers", "", preset("fig1"), owner="ada")
+        r = _docker("exec", "-i", first, "wispsim", "library", "import", "/dev/stdin", input=json.dumps(store.export()))
+        assert "1 added" in r.stdout
+
+        # docker stop with a session open: exit code 0 well within Docker's 10 s
+        t0 = time.monotonic()
+        _docker("stop", "-t", "10", first, timeout=60)
+        stop_took = time.monotonic() - t0
+        assert _docker("inspect", "-f", "{{.State.ExitCode}}", first).stdout.strip() == "0", \
+            _docker("logs", first).stderr
+        assert stop_took < 10, f"docker stop took {stop_took:.1f} s"
+        assert "Traceback" not in _docker("logs", first).stderr
+
+        # the volume outlives the container: a new one reads the entry back
+        _docker("rm", first)
+        r = _docker("run", "--rm", "--name", second, "-v", f"{vol}:/data", image["tag"], "wispsim", "library", "export")
+        (entry,) = json.loads(r.stdout)["entries"]
+        assert (entry["name"], entry["owner"]) == ("kept across containers", "ada")
+        _timing(f"healthy after {healthy_after:.1f} s (checks every 2 s), docker stop {stop_took:.1f} s")
+    finally:
+        for s in sockets:
+            s.close()
+        _docker("rm", "-f", first, second, check=False)
+        _docker("volume", "rm", vol, check=False)
+
+
+@pytest.mark.docker
+@pytest.mark.parametrize("env, message", [
+    (["-e", "WISPSIM_PORT=abc"], "WISPSIM_PORT must be a whole number, got 'abc'"),
+    (["-e", "WISPSIM_AUTH=basic"], "WISPSIM_AUTH=basic needs WISPSIM_COOKIE_SECRET"),
+])
+def test_invalid_setting_exits_non_zero_with_its_message_in_the_logs(image, env, message):
+    name = _name("bad")
+    try:
+        r = _docker("run", "--name", name, *env, image["tag"], check=False, timeout=60)
+        assert r.returncode == 64, r.stdout + r.stderr
+        logs = _docker("logs", name)
+        assert message in logs.stdout + logs.stderr
+    finally:
+        _docker("rm", "-f", name, check=False)
+
+
+@pytest.mark.docker
+def test_sign_in_in_the_container(image, tmp_path):
+    from signin import check_basic_sign_in
+    from wispsim.users import add_user
+
+    users = tmp_path / "users"
+    add_user(users, "ada", "a long password")
+    port, name = _free_port(), _name("auth")
+    try:
+        _run_dashboard(image, name, port, "-v", f"{users}:/run/secrets/wispsim-users:ro", "-e", "WISPSIM_AUTH=basic",
+                       "-e", "WISPSIM_COOKIE_SECRET=" + "c" * 40)  # healthy: the health check needs no sign-in
+        check_basic_sign_in(port, "ada", "a long password", f"http://127.0.0.1:{port}")
+    finally:
+        _docker("rm", "-f", name, check=False)
+
+
+def _compose_commands() -> list[str]:
+    return ["docker-compose", "docker compose"]
+
+
+@pytest.mark.docker
+@pytest.mark.parametrize("compose", _compose_commands())
+def test_compose_sweeps_profile_runs_a_sweep_on_the_workers(image, compose, tmp_path):
+    cmd = compose.split()
+    if subprocess.run([*cmd, "version"], capture_output=True, timeout=30).returncode != 0:
+        if os.environ.get("WISPSIM_REQUIRE_DOCKER") == "1" and compose == "docker-compose":
+            pytest.fail("docker-compose (v1) is missing, and WISPSIM_REQUIRE_DOCKER=1")
+        pytest.skip(f"`{compose}` is not installed")
+    project = _name("compose").replace("-compose", "c")
+    files = ["-f", str(image["src"] / "docker-compose.yml"), "-p", project]
+    env = dict(os.environ, WISPSIM_IMAGE=image["tag"], WISPSIM_HOST_PORT=str(_free_port()),
+               WISPSIM_DASK_SCHEDULER="tcp://dask-scheduler:8786")
+
+    def compose_run(*args, check=True, timeout=300, **kw):
+        proc = subprocess.run([*cmd, *files, "--profile", "sweeps", *args], capture_output=True, text=True,
+                              env=env, timeout=timeout, **kw)
+        assert not check or proc.returncode == 0, f"{compose} {' '.join(args)}:\n{proc.stdout}\n{proc.stderr}"
+        return proc
+
+    spec = json.dumps({"name": "compose check", "base": "fig1", "mode": "grid",
+                       "axes": [{"field": "spin.rate_deg_s", "range": [0.5, 2.0], "count": 4, "scale": "linear"},
+                                {"field": "deployment.duration_s", "range": [800, 1400], "count": 4,
+                                 "scale": "linear"}]})
+    counts = ("import json; from distributed import Client; c = Client('tcp://dask-scheduler:8786', timeout=30); "
+              "c.wait_for_workers(2, timeout=120); "
+              "print(json.dumps(c.run(lambda dask_worker: dask_worker.state.executed_count)))")
+    t0 = time.monotonic()
+    try:
+        compose_run("up", "-d", "--no-build")
+        before = json.loads(compose_run("exec", "-T", "dashboard", "python", "-c", counts).stdout)
+        assert len(before) == 2, f"expected the two workers of the compose file, got {before}"
+        compose_run("exec", "-T", "dashboard", "sh", "-c", "cat > /tmp/spec.json && wispsim sweep /tmp/spec.json "
+                    "--scheduler tcp://dask-scheduler:8786 --out /tmp/out.csv", input=spec)
+        r = compose_run("exec", "-T", "dashboard", "python", "-c", "import csv, json; "
+                        "print(json.dumps([r['status'] for r in csv.DictReader(open('/tmp/out.csv'))]))")
+        assert json.loads(r.stdout) == ["ok"] * 16, r.stdout
+        after = json.loads(compose_run("exec", "-T", "dashboard", "python", "-c", counts).stdout)
+        ran = {w: after[w] - before.get(w, 0) for w in after}
+        assert len(ran) == 2 and all(n > 0 for n in ran.values()), f"tasks run per worker: {ran}"
+        _timing(f"{compose}: sweeps profile up, 16-scenario sweep on the workers {ran}, "
+                f"{time.monotonic() - t0:.0f} s")
+    finally:
+        compose_run("down", "-v", "--remove-orphans", "-t", "10", check=False)
