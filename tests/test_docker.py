@@ -601,8 +601,8 @@ def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(imag
 
         # parquet output needs the optional pyarrow, which the image leaves out: said so, exit 2
         spec = (ROOT / "examples" / "sweep_duration_spin.json").read_text()
-        r = _docker("exec", "-i", first, "wispsim", "sweep", "/dev/stdin", "--out", "/tmp/x.parquet", "--workers", "0",
-                    input=spec, check=False)
+        r = _docker("exec", "-i", first, "sh", "-c", "cat > /tmp/spec.json && wispsim sweep /tmp/spec.json "
+                    "--out /tmp/x.parquet --workers 0", input=spec, check=False)
         assert r.returncode == 2 and "parquet output needs pyarrow" in r.stderr, r.stderr
 
         # a library entry (a backup made by this checkout's code, imported by the image's CLI)
