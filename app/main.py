@@ -28,6 +28,7 @@ from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
 import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
+from report import report_html  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 
 log = logging.getLogger("wispsim.app")
@@ -63,6 +64,7 @@ SLIDERS = {
 INPUTS = ("tube_outer_diameter_m", "tube_wall_m", "mass_per_length_kg_m", "youngs_modulus_GPa", "EI_Nm2",
           "EJ_Nm2", "allowable_root_moment_Nm")
 CHOICES = {
+    "model": {"paper's chain (Eqs. 8–32)": "linear", "continuous beam (docs/model.md)": "continuum"},
     "spin_kind": {"constant ω": "constant", "spin-up (Eq. 33)": "spinup", "table (from a file)": "table"},
     "operation": {"extrude": "extrude", "retract": "retract", "fixed length": "fixed"},
     "profile": {"paper (Eqs. 34/35)": "paper", "smooth": "smooth"},
@@ -150,7 +152,7 @@ class Controls:
         self.description = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
         self.damping_note = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], visible=False)
         state.param.watch(self._on_errors, "errors")
-        state.param.watch(self._on_visibility, ["spin_kind", "operation", "profile", "fit_duration"])
+        state.param.watch(self._on_visibility, ["spin_kind", "operation", "profile", "fit_duration", "model"])
         state.param.watch(self._on_description, ["scenario", "preset"])
         state.param.watch(self._on_damping_note, "damping_note")
         self._on_visibility()
@@ -211,6 +213,11 @@ class Controls:
         moving = s.operation != "fixed"
         paper = s.profile == "paper"
         c["rise_time_s"].visible = s.spin_kind == "spinup"
+        if s.model not in w["model"].options.values():  # a file's model with no place in the choice
+            w["model"].options = {**w["model"].options, f"{s.model} (from the file)": s.model}
+        beam = s.model == "continuum"
+        w["link_length_m"].label = f"{LABELS['link_length_m']}{' — unused by the beam' if beam else ''}"
+        w["link_length_m"].disabled = self.inputs["link_length_m"].disabled = beam
         for i in (1, 2, 3):
             p = f"omega{i}_deg_s"
             w[p].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
@@ -242,8 +249,9 @@ class Controls:
             pn.Card(f("operation"), f("initial_length_m"), f("final_length_m"), f("profile"), f("fit_duration"),
                     f("v_max_m_s"), f("t_max_s"), f("duration_s"), f("hold_s"),
                     title="Deployment", sizing_mode="stretch_width"),
-            pn.Card(f("modes"), f("damping_ratio"), self.damping_note, f("link_length_m"), f("exit_offset_m"),
-                    f("initial_state"), f("dt_s"), title="Model and output", sizing_mode="stretch_width"),
+            pn.Card(f("model"), f("modes"), f("damping_ratio"), self.damping_note, f("link_length_m"),
+                    f("exit_offset_m"), f("initial_state"), f("dt_s"), title="Model and output",
+                    sizing_mode="stretch_width"),
             pn.Card(*[f(p) for p in INPUTS], title="Advanced: boom properties", collapsed=True,
                     sizing_mode="stretch_width"),
         ]
@@ -259,6 +267,10 @@ def _sweep_tab(state: AppState, select_single_run):
     except Exception as exc:  # noqa: BLE001 - the single-run view must keep working
         log.exception("sweep view failed")
         return pn.pane.Markdown(f"### The sweep view failed to start\n`{exc!r}`")
+
+
+def _own_scroll(tab):
+    return pn.Column(tab, sizing_mode="stretch_width", margin=0, styles={"overflow-x": "auto"})
 
 
 def _player_frames(n_outputs: int) -> tuple[float, int]:
@@ -323,6 +335,7 @@ def create_app():
                 frames["setting"] = False
             dl_csv.filename = f"{state.file_stem()}.csv"
             dl_json.filename = f"{state.file_stem()}.json"
+            dl_report.filename = f"{state.file_stem()}-report.html"
             sync_url()
 
     state.param.watch(on_message, ["message", "message_kind"])
@@ -358,6 +371,10 @@ def create_app():
     nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
     zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
     zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
+    beam_box = pn.widgets.Checkbox(label="overlay the continuous beam", value=state.overlay_beam, margin=(12, 10),
+                                   css_classes=["ws-overlay-beam"], disabled=state.model != "linear")
+    beam_box.param.watch(lambda e: setattr(state, "overlay_beam", e.new), "value")
+    state.param.watch(lambda e: setattr(beam_box, "disabled", e.new != "linear"), "model")
     pin_btn.on_click(lambda e: state.pin())
     clear_btn.on_click(lambda e: state.clear_pins())
 
@@ -375,6 +392,10 @@ def create_app():
     dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
                                       filename="wispsim-fig1.json", label="Download scenario (JSON)",
                                       button_type="default", css_classes=["ws-dl-json"], sizing_mode="stretch_width")
+    dl_report = pn.widgets.FileDownload(callback=lambda: io.StringIO(report_html(state)),
+                                        filename="wispsim-fig1-report.html", label="Download report (HTML)",
+                                        button_type="default", css_classes=["ws-dl-report"],
+                                        sizing_mode="stretch_width")
     upload = pn.widgets.FileInput(accept=".json,application/json", multiple=False, sizing_mode="stretch_width",
                                   css_classes=["ws-upload"],
                                   label="upload")
@@ -400,7 +421,7 @@ def create_app():
     library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)), user=pn.state.user)
 
     # ---- layout ---------------------------------------------------------------------------------
-    files_card = pn.Card(dl_csv, dl_json, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
+    files_card = pn.Card(dl_csv, dl_json, dl_report, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
                                                       stylesheets=[CSS], css_classes=["ws-note"]), upload,
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
     traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
@@ -408,22 +429,26 @@ def create_app():
     single = pn.Column(
         pn.Row(progress, sizing_mode="stretch_width"),
         summary,
-        pn.Row(pn.Column(traces, sizing_mode="stretch_width", styles={"flex": "1 1 58%"}),
-               pn.Column(view3d, sizing_mode="stretch_width", styles={"flex": "1 1 42%"}),
-               sizing_mode="stretch_width"),
-        pn.Row(pin_btn, clear_btn, zoom_M, nl_btn, sizing_mode="stretch_width"),
+        # side by side while both get their minimum width, else the 3D view below the plots
+        pn.Row(pn.Column(traces, sizing_mode="stretch_width", styles={"flex": "58 1 460px", "min-width": "0"}),
+               pn.Column(view3d, sizing_mode="stretch_width", styles={"flex": "42 1 330px", "min-width": "0"}),
+               sizing_mode="stretch_width", styles={"flex-wrap": "wrap"}),
+        pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width", styles={"flex-wrap": "wrap"}),
         nl_msg,
         status,
         sizing_mode="stretch_width",
     )
     # not dynamic: components first rendered in a lazily built tab link Panel's loading.css from
     # cdn.holoviz.org (panel 1.9.4), which fails on a closed network (test_library_save_and_load)
-    tabs = pn.Tabs(("Single run", single), ("Library", library.panel), sizing_mode="stretch_width", dynamic=False)
+    # inactive tabs are laid out (visibility: hidden): each tab scrolls its own overflow, so a wide
+    # hidden tab cannot make the page scroll sideways in a narrow window
+    tabs = pn.Tabs(("Single run", single), ("Library", _own_scroll(library.panel)), sizing_mode="stretch_width",
+                   dynamic=False)
 
     def select_single_run():
         tabs.active = 0
 
-    tabs.append(("Sweep", _sweep_tab(state, select_single_run)))
+    tabs.append(("Sweep", _own_scroll(_sweep_tab(state, select_single_run))))
 
     template = OfflineTemplate(
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",

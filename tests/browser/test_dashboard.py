@@ -310,16 +310,17 @@ LAYOUT_JS = "() => { " + FIND_BY_CLASS_JS + """
                                                                       bottom: r.bottom}; };
   const all = (root, sel) => [...root.querySelectorAll(sel),
       ...[...root.querySelectorAll('*')].filter(e => e.shadowRoot).flatMap(e => all(e.shadowRoot, sel))];
+  const traces = (v) => v.model.type === 'Figure' && v.el.checkVisibility({visibilityProperty: true})
+      && /^(Tip deflection|Root bending|Boom outside)/.test(v.model.title.text);
   const ctx = document.createElement('canvas').getContext('2d');
-  const titles = [];  // each plot title's drawn extent against its figure's canvas
+  const titles = [];  // each title's drawn extent against its figure's canvas
   for (const v of Bokeh.index.all_views()) {
-    if (v.model.type !== 'Title' || !v.model.text || !v.parent.el.checkVisibility()) continue;
+    if (v.model.type !== 'Title' || !v.model.text || !traces(v.parent)) continue;
     const m = v.model;
     ctx.font = `${m.text_font_style} ${m.text_font_size} ${m.text_font}`;
     titles.push({text: m.text, right: v.bbox.left + ctx.measureText(m.text).width, canvas: v.parent.bbox.right});
   }
-  const plots = [...Bokeh.index.all_views()].filter(v => v.model.type === 'Figure' && v.el.checkVisibility()
-      && /^(Tip deflection|Root bending|Boom outside)/.test(v.model.title.text)).map(v => box(v.el));
+  const plots = [...Bokeh.index.all_views()].filter(traces).map(v => box(v.el));
   const main = document.getElementById('main');
   const player = findByClass(document, 'ws-player');
   return {page: [document.documentElement.scrollWidth, window.innerWidth], main: [main.scrollWidth, main.clientWidth],
@@ -386,7 +387,8 @@ def test_report_download_is_one_offline_file_of_what_is_shown(app, browser, tmp_
     figures = "[...Bokeh.index.all_views()].filter(v => v.model.type === 'Figure')"
     offline.wait_for_function(f"() => window.Bokeh && Bokeh.index && {figures}.length === 3", timeout=UPDATE_TIMEOUT_MS)
     titles = offline.evaluate(f"() => {figures}.map(v => v.model.title.text)")
-    assert sorted(titles) == ["Boom outside length l (m)", "Root bending moment M (N·m)", "Tip deflection x₁, y₁ (m)"]
+    assert sorted(titles) == ["Boom outside length l (m)", "Root bending moment M (N·m)",
+                              "Tip deflection x₁, y₁ (m)"]
     assert fetched == [] and errors == []
     offline.close()
 
