@@ -64,6 +64,21 @@ def test_dask_results_equal_inprocess_exactly(cluster):
     assert list(xs) == [700.0, 1000.0, 1300.0] and list(ys) == [0.5, 1.5] and Z[1, 1] == one["root_moment_ratio"]
 
 
+@pytest.mark.parametrize("model", ["linear", "continuum"])
+def test_every_row_is_bit_for_bit_a_one_by_one_simulate(model):
+    spec = {"base": "fig1", "set": {"deployment.hold_s": 60.0, "model": model},
+            "axes": [{"field": "deployment.duration_s", "values": [700.0, 1300.0]},
+                     {"field": "spin.tilt", "values": [0.0, 0.4]}]}
+    df = sw.sweep(spec, workers=0, chunk_size=3)  # two chunks: 3 rows, then 1
+    parsed = sw.parse_spec(spec)
+    for row in range(parsed.n_rows):
+        one = wispsim.simulate(parsed.scenario(row)).summary
+        assert one["model"] == model
+        for c in sweep_run.METRIC_COLUMNS + ("deployment_duration_s",):
+            assert df.loc[row, c] == one[c], (row, c)
+        assert df.loc[row, "linear_valid"] == one["linear_valid"]
+
+
 def test_failing_scenarios_are_rows_not_crashes_on_both_back_ends(cluster):
     local = sw.sweep(FAILING, workers=0)
     remote = sw.sweep(FAILING, scheduler=cluster.scheduler_address, chunk_size=1)

@@ -28,20 +28,28 @@ def _error_text(exc: BaseException) -> str:
     return text[:MAX_ERROR_CHARS]
 
 
+def model_summary(scenario):
+    """The summary of ``simulate(scenario)`` from the scenario's model alone, without the continuous
+    beam that ``simulate`` also runs on a chain's scenario for its discretization-error keys (the
+    table has no such column; every column's float is the same, and it halves a chain row's cost)."""
+    from ..inputs import ScenarioInputs
+    from ..simulate import MODELS
+
+    return MODELS[scenario.data["model"]].simulate(ScenarioInputs(scenario), "fast").summary
+
+
 def run_chunk(base: dict, items: list[tuple[int, dict]]) -> list[dict]:
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
     The Dask task and the in-process unit of work (same code, so both give identical floats). A
     rejected or failing scenario gives a record with status "error"; nothing raises.
     """
-    from ..simulate import simulate
-
     out = []
     with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported as an error row
         for row, overrides in items:
             rec: dict = {"row": int(row)}
             try:
-                s = simulate(build_scenario(base, overrides)).summary
+                s = model_summary(build_scenario(base, overrides))
             except Exception as exc:  # recorded per scenario: the sweep goes on
                 rec.update({c: None for c in METRIC_COLUMNS}, linear_valid=None, deployment_duration_s=None,
                            status="error", error=_error_text(exc))
@@ -50,7 +58,6 @@ def run_chunk(base: dict, items: list[tuple[int, dict]]) -> list[dict]:
                            deployment_duration_s=float(s["deployment_duration_s"]), status="ok", error="")
             out.append(rec)
     return out
-
 
 
 def _chunks(seq: list, size: int) -> list[list]:
