@@ -23,10 +23,12 @@ from ..scenario import MAX_LENGTH_M, Scenario
 # Deflected shape for the 3D view and the slope (validity) check: points along the beam at
 # xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
 SHAPE_SAMPLES = 32
-# Same step rules as the chain's fast path (wispsim/models/chain.py): the Magnus step follows the
-# inputs' timescale and at most 40 rad of phase of the fastest kept mode per step.
+# Magnus steps: at most 1 s, 1/150 of the inputs' timescale (as the chain's), and at most
+# MAX_PHASE_PER_STEP_RAD of the fastest kept mode at the current length. Unlike the chain's, the
+# beam's stiffness diag(Omega^2) itself drifts with l(t), so big phases per step cost accuracy
+# (calibrated against the reference path, tests/test_beam.py).
 STEPS_PER_TIMESCALE = 150.0
-MAX_PHASE_PER_STEP_RAD = 40.0
+MAX_PHASE_PER_STEP_RAD = 4.0
 
 
 class Prepared:
@@ -42,9 +44,9 @@ class Prepared:
         self.zeta = inputs.zeta
         self.t_out = inputs.t_out
         self.breaks = inputs.breakpoints
-        om_max = float(modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.array([self.plan.min_length])).max())
-        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
-                            MAX_PHASE_PER_STEP_RAD / max(om_max, 1e-12))
+        self.omega_hat = float(modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.ones(1)).max())
+        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
+        self.max_phase = MAX_PHASE_PER_STEP_RAD
         self.phi_samples, self.dphi_samples = _samples(self.nu)
         self.active = self.active_coordinates()
         a = np.concatenate([self.active, self.nu + self.active, [2 * self.nu]])
@@ -91,6 +93,14 @@ class Prepared:
             omega_dot, l_dot, l_ddot = np.zeros_like(omega_dot), np.zeros_like(l_dot), np.zeros_like(l_ddot)
         return system(self.mats, omega, omega_dot, length, l_dot, l_ddot, self.r, self.EI, self.EJ, self.rho,
                       self.zeta)
+
+    def step_nodes(self) -> np.ndarray:
+        """Output times, input breakpoints, and subdivisions by the step rule above (the fastest mode's
+        frequency Omega_hat / l^2 taken at the shorter end of each interval's length range)."""
+        nodes = step_nodes(self.t_out, self.breaks, np.inf)
+        ends = self.base.length(nodes)[0]
+        shortest = np.minimum(ends[:-1], ends[1:])
+        return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, self.max_phase * shortest**2 / self.omega_hat))
 
     def rows(self, functions) -> np.ndarray:
         """The rows [-K, -D, f] of Eq. B5 over the active coordinates at evaluated time functions,
@@ -174,7 +184,7 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
 
 def fast_windows(prep: Prepared, chunk_points: int | None):
     t_out = prep.t_out
-    nodes = step_nodes(t_out, prep.breaks, prep.max_step)
+    nodes = prep.step_nodes()
     at = np.searchsorted(nodes, t_out)
     nu = prep.nu
     act = prep.active

@@ -1,0 +1,253 @@
+"""The continuous beam (model "continuum", docs/model.md "The continuous beam") against truths
+computed another way: closed forms of the cantilever eigenfunctions, the rotating finite-element
+beam of tests/truths/continuum.py, the chain's own L -> 0 limit (Richardson extrapolation of the
+paper's chain), the structure of the equations (no x1 for omega along b1), Coriolis scaling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import wispsim
+from truths import continuum as cm
+from wispsim.beam_modes import cantilever_betas, eigenfunctions, integrals
+from wispsim.models import beam
+from wispsim.result import CSV_COLUMNS
+from wispsim.simulate import spinning_frequencies
+
+DEG = math.pi / 180
+
+
+def beam_of(name: str, **overrides) -> wispsim.Scenario:
+    return wispsim.preset(name).with_overrides({"model": "continuum", **overrides})
+
+
+def peaks(result) -> np.ndarray:
+    s = result.summary
+    return np.array([s["peak_tip_x_m"], s["peak_tip_y_m"], s["peak_root_moment_Nm"]])
+
+
+# --- the shape functions: closed forms --------------------------------------------------------
+def test_eigenfunctions_are_the_clamped_free_modes():
+    beta = cantilever_betas(8)
+    np.testing.assert_allclose(np.cos(beta) + 1 / np.cosh(beta), 0.0, atol=1e-14)  # cos b cosh b = -1
+    np.testing.assert_allclose(beta[:3], cm.BETA_L, rtol=1e-9)
+    u, w = np.polynomial.legendre.leggauss(200)
+    xi, w = 0.5 * (u + 1), 0.5 * w
+    phi, d1, d2 = eigenfunctions(beta, xi)
+    np.testing.assert_allclose(phi.T @ (w[:, None] * phi), np.eye(8), atol=1e-12)  # normalised, orthogonal
+    np.testing.assert_allclose((d2.T @ (w[:, None] * d2)) / np.outer(beta**2, beta**2), np.eye(8), atol=1e-12)
+    root, _, _ = eigenfunctions(beta, np.zeros(1))
+    tip, tip1, tip2 = eigenfunctions(beta, np.ones(1))
+    _, droot, _ = eigenfunctions(beta, np.zeros(1))
+    np.testing.assert_allclose(root, 0.0, atol=1e-13)  # clamped
+    np.testing.assert_allclose(droot, 0.0, atol=1e-12)
+    np.testing.assert_allclose(tip, 2.0, rtol=1e-12)  # phi_k(1) = 2 with this normalisation and sign
+    np.testing.assert_allclose(tip2 / beta**2, 0.0, atol=1e-11)  # free end: no moment
+
+
+def test_integrals_closed_forms():
+    bi = integrals(4)
+    beta = bi.beta
+    sigma = (np.cosh(beta) + np.cos(beta)) / (np.sinh(beta) + np.sin(beta))
+    tip_up = (-1.0) ** np.arange(4)  # the textbook phi_k has phi_k(1) = 2 (-1)^(k+1); ours has +2
+    np.testing.assert_allclose(bi.m0, tip_up * 2 * sigma / beta, rtol=1e-12)  # int phi = 2 sigma / beta
+    np.testing.assert_allclose(np.diag(bi.I1), 0.5, rtol=1e-12)  # int phi g phi' = 1/2 int phi^2
+    np.testing.assert_allclose(bi.S1, bi.S1.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(bi.S2) > 0)  # tension stiffens
+
+
+# --- fixed length against the rotating finite-element beam ------------------------------------
+@pytest.fixture(scope="module")
+def fig4_fe():
+    return cm.fig4_reference()
+
+
+def test_fig4_spinup_matches_the_fe_continuum(fig4_fe):
+    r = wispsim.simulate(beam_of("fig4"))
+    y = np.interp(r.t, fig4_fe["t"], fig4_fe["tip_y"])
+    peak = np.abs(y).max()
+    # measured at nu = 4: peak -1.5e-4, rms 6.6e-5 of the peak (the FE model keeps 12 modes)
+    assert abs(np.abs(r.tip_y).max() / peak - 1) < 5e-4
+    assert np.sqrt(np.mean((r.tip_y - y) ** 2)) / peak < 2e-4
+    # the inertia-load moment against the FE beam's moment balance (measured 7e-7 of the peak)
+    m = np.interp(r.t, fig4_fe["t"], fig4_fe["root_moment_equilibrium"])
+    assert np.abs(r.root_moment_1 - m).max() / np.abs(m).max() < 1e-5
+    assert np.all(r.tip_x == 0)
+
+
+@pytest.mark.parametrize("length,nondim", [(50.0, 1.0), (50.0, 3.0), (150.0, 2.0)])
+def test_spinning_frequencies_match_the_rotating_fe_beam(length, nondim):
+    EI, rho = cm.wisp_EI(), cm.WISP_RHO
+    spin = nondim * math.sqrt(EI / (rho * length**4))
+    flap, lag = cm.rotating_frequencies(EI, rho, length, spin, 3, n_elements=60)
+    fe = np.sort(np.concatenate([flap, lag]))
+    sc = wispsim.Scenario.from_dict({"model": "continuum", "chain": {"modes": 8},
+                                     "spin": {"kind": "constant", "omega_rad_s": [spin, 0.0, 0.0]},
+                                     "deployment": {"operation": "fixed", "initial_length_m": length, "hold_s": 10.0}})
+    w = spinning_frequencies(sc, length)
+    assert w["n"] == 0
+    np.testing.assert_allclose(w["spinning"][:6], fe, rtol=2e-4)  # measured <= 2.6e-5 (bar: 0.5 %)
+
+
+# --- deployment against the chain's own limit L -> 0 ------------------------------------------
+LINKS = (1.0, 0.5, 0.25)
+
+
+def chain_limit(scenario: wispsim.Scenario):
+    """Richardson on the chain's O(L) error: P0 = 2 P(L/2) - P(L) from L = 0.5, 0.25 m; its own
+    uncertainty is the difference to the same extrapolation from L = 1, 0.5 m."""
+    p = {L: peaks(wispsim.simulate(scenario.with_overrides({"chain.link_length_m": L}))) for L in LINKS}
+    limit = 2 * p[0.25] - p[0.5]
+    return limit, np.abs(2 * p[0.5] - p[1.0] - limit)
+
+
+def assert_near_chain_limit(scenario, label):
+    limit, unc = chain_limit(scenario)
+    b = peaks(wispsim.simulate(scenario.with_overrides({"model": "continuum"})))
+    for i, name in enumerate(("|x1|", "|y1|", "M")):
+        if limit[i] < 1e-6 * max(limit):  # x1 ~ 0 (spin normal to the boom)
+            continue
+        err = abs(b[i] / limit[i] - 1)
+        # bar: 1 %, or the limit's own uncertainty where that is larger (fig6 at zeta = 0.01, M)
+        assert err < max(0.01, unc[i] / limit[i]), f"{label} {name}: beam {b[i]:.5g}, chain limit {limit[i]:.5g} +- {unc[i]:.2g}"
+
+
+def test_short_extrusion_matches_the_chain_limit():
+    sc = wispsim.Scenario.from_dict({
+        "spin": {"kind": "constant", "omega_rad_s": [DEG, 0.0, 0.1 * DEG]},
+        "deployment": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 40.0, "profile": "smooth",
+                       "duration_s": 300.0, "hold_s": 100.0}})
+    assert_near_chain_limit(sc, "short extrusion")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("zeta", [0.05, 0.01])
+@pytest.mark.parametrize("name", ["fig1", "fig2", "fig5", "fig6"])
+def test_paper_deployments_match_the_chain_limit(name, zeta):
+    assert_near_chain_limit(wispsim.preset(name).with_overrides({"chain.damping_ratio": zeta}), f"{name} zeta={zeta}")
+
+
+# --- structure of the equations -----------------------------------------------------------------
+def _short(spin, **deployment):
+    dep = {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 30.0, "profile": "smooth",
+           "duration_s": 150.0, "hold_s": 20.0, **deployment}
+    return wispsim.Scenario.from_dict({"model": "continuum", "spin": {"kind": "constant", "omega_rad_s": spin},
+                                       "deployment": dep, "boom": {"EI_Nm2": 4.4e4, "EJ_Nm2": 6.0e4},
+                                       "chain": {"exit_offset_m": 1.0}})
+
+
+def test_spin_normal_to_the_boom_gives_no_x1_and_omega3_does():
+    # the reference path integrates all nu coordinates (no plane is left out), so x1 = 0 is the equations'
+    two = {"chain.modes": 2}  # one mode per plane keeps the reference integration short
+    normal = wispsim.simulate(_short([DEG, 0.0, 0.0]).with_overrides(two), method="reference")
+    assert np.all(normal.tip_x == 0.0) and np.abs(normal.tip_y).max() > 1e-3
+    tilted = wispsim.simulate(_short([DEG, 0.0, 0.1 * DEG]).with_overrides(two), method="reference")
+    assert np.abs(tilted.tip_x).max() > 1e-4
+
+
+def test_fast_path_matches_reference_with_everything_coupled():
+    sc = _short([0.6 * DEG, -0.4 * DEG, 0.2 * DEG]).with_overrides({"initial_state": "steady_spin"})
+    fast, ref = wispsim.simulate(sc), wispsim.simulate(sc, method="reference")
+    for name in ("tip_x", "tip_y", "root_moment_1", "root_moment_2"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert np.abs(a - b).max() < 1e-4 * np.abs(b).max(), name  # measured 2e-5 (4 rad per step)
+
+
+def test_coriolis_deflection_scales_with_spin_times_speed_and_its_sign():
+    def peak_y(spin, duration, operation="extrude"):
+        lengths = {"initial_length_m": 15.0, "final_length_m": 40.0} if operation == "extrude" else \
+            {"initial_length_m": 40.0, "final_length_m": 15.0}
+        r = wispsim.simulate(_short([spin, 0.0, 0.0], duration_s=duration, operation=operation, **lengths))
+        i = np.argmax(np.abs(r.tip_y))
+        return r.tip_y[i]
+
+    base = peak_y(1e-4, 2000.0)
+    assert base > 0  # omega_1 > 0 and extrusion: the Coriolis load -2 w1 l_dot b2 on the material pushes y1 > 0
+    assert peak_y(2e-4, 1000.0) / base == pytest.approx(4.0, rel=0.01)  # twice the spin, twice the speed
+    assert peak_y(1e-4, 2000.0, "retract") < 0
+
+
+def test_steady_spin_starts_in_equilibrium():
+    sc = wispsim.Scenario.from_dict({"model": "continuum", "initial_state": "steady_spin",
+                                     "spin": {"kind": "constant", "omega_rad_s": [DEG, 0.3 * DEG, 0.2 * DEG]},
+                                     "deployment": {"operation": "fixed", "initial_length_m": 60.0, "hold_s": 200.0}})
+    r = wispsim.simulate(sc)
+    assert np.abs(r.tip_x[0]) > 1e-4
+    assert np.ptp(r.tip_x) < 1e-9 * np.abs(r.tip_x).max() + 1e-12 and np.ptp(r.root_moment) < 1e-8 * r.root_moment.max()
+
+
+def test_root_moment_from_inertia_converges_faster_than_the_modal_sum():
+    sc = wispsim.Scenario.from_dict({"model": "continuum", "spin": {"kind": "constant", "omega_rad_s": [DEG, 0, 0]},
+                                     "deployment": {"operation": "extrude", "initial_length_m": 15.0,
+                                                    "final_length_m": 60.0, "profile": "smooth", "duration_s": 600.0,
+                                                    "hold_s": 50.0}})
+    runs = {nu: wispsim.simulate(sc.with_overrides({"chain.modes": nu})) for nu in (4, 12)}
+    best = runs[12].root_moment_1
+    inertia = np.abs(runs[4].root_moment_1 - best).max()
+    elastic = np.abs(beam.elastic_moment(runs[4])[0] - best).max()
+    assert inertia < 0.1 * elastic  # the modal sum EJ y''(0) is a few % off at two modes per plane
+    assert elastic > 0.005 * np.abs(best).max()
+
+
+# --- outputs, streaming, the chain's comparison, bad input -------------------------------------
+def test_outputs_like_the_chain():
+    sc = beam_of("fig5", **{"output.dt_s": 5.0})
+    r = wispsim.simulate(sc)
+    text = r.to_csv()
+    assert text.splitlines()[0] == ",".join(CSV_COLUMNS)
+    assert set(int(row.split(",")[2]) for row in text.splitlines()[1:]) == {beam.SHAPE_SAMPLES}
+    i = len(r.t) // 2
+    p = r.shape(i)
+    assert p.shape == (beam.SHAPE_SAMPLES + 2, 3)
+    assert p[0, 0] == r.tip_x[i] and p[0, 1] == r.tip_y[i]
+    assert p[-2, 2] == pytest.approx(r.exit_offset) and r.length[i] * 0.999 < p[0, 2] - r.exit_offset <= r.length[i]
+    s = r.summary
+    assert s["model"] == "continuum" and s["linear_valid"] and 0 < s["peak_link_rotation_rad"] < 0.05
+    assert any("chain.link_length_m" in f and "not used" in f for f in s["flags"])
+    parts = [part for _, part in wispsim.simulate_stream(sc, chunk_points=40)]
+    joined = wispsim.concat_results(parts)
+    assert len(parts) > 3 and np.array_equal(joined.t, r.t)
+    np.testing.assert_allclose(joined.root_moment, r.root_moment, rtol=1e-12, atol=1e-12)
+
+
+def test_large_slope_is_flagged():
+    r = wispsim.simulate(beam_of("fig1", **{"boom.EI_Nm2": 300.0, "output.dt_s": 5.0}))
+    assert not r.summary["linear_valid"]
+    assert any("largest slope of the beam" in f for f in r.summary["flags"])
+
+
+def test_chain_results_carry_the_beam_and_their_discretization_error():
+    s = wispsim.simulate(wispsim.preset("fig1")).summary
+    b = wispsim.simulate(beam_of("fig1")).summary
+    assert s["beam_peak_root_moment_Nm"] == b["peak_root_moment_Nm"]
+    assert s["beam_peak_tip_deflection_m"] == b["peak_tip_deflection_m"]
+    err = s["discretization_error"]
+    assert err["root_moment"] == pytest.approx(s["peak_root_moment_Nm"] / b["peak_root_moment_Nm"] - 1)
+    assert 0.10 < err["tip_deflection"] < 0.25 and 0.10 < err["root_moment"] < 0.25  # L = 5 m: ~+16 %
+
+
+def test_link_length_is_not_a_constraint_for_the_beam():
+    sc = wispsim.Scenario.from_dict({"model": "continuum", "chain": {"link_length_m": 100.0, "modes": 12},
+                                     "deployment": {"initial_length_m": 15.0, "final_length_m": 20.0, "hold_s": 1.0,
+                                                    "duration_s": 10.0, "profile": "smooth"}})
+    assert sc.chain["modes"] == 12
+    with pytest.raises(wispsim.ScenarioError) as exc:
+        wispsim.Scenario.from_dict({"chain": {"link_length_m": 100.0}})
+    assert exc.value.field == "chain.link_length_m"
+
+
+@pytest.mark.parametrize("raw,field,words", [
+    ({"model": "beam"}, "model", ["'beam'", "linear, nonlinear, continuum"]),
+    ({"model": "continuum", "chain": {"modes": 5}}, "chain.modes", ["5", "even"]),
+    ({"model": "continuum", "chain": {"modes": 18}}, "chain.modes", ["18", "<= 16"]),
+    ({"model": "continuum", "chain": {"modes": 0}}, "chain.modes", ["0", ">= 2"]),
+])
+def test_bad_input_is_refused_with_field_value_and_range(raw, field, words):
+    with pytest.raises(wispsim.ScenarioError) as exc:
+        wispsim.Scenario.from_dict(raw)
+    assert exc.value.field == field
+    for w in words:
+        assert w in str(exc.value)
