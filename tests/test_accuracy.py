@@ -1,4 +1,4 @@
-"""Fast path (Magnus) against the tight reference path (DOP853, rtol 1e-10): issue 3's accuracy bar,
+"""Fast path (Magnus) against the tight reference path (DOP853, rtol 1e-10): the documented accuracy bar,
 1e-4 of each peak, for every paper preset and for random scenarios."""
 
 import numpy as np
@@ -66,7 +66,7 @@ def test_stream_and_batch_equal_simulate():
 
 
 def test_non_finite_state_stops_with_time_and_stage():
-    """Guard rail (issue 6): a run producing non-finite numbers names the time and stage."""
+    """Guard rail: a run producing non-finite numbers names the time and stage."""
     from wispsim.integrate import DivergenceError
     from wispsim.inputs import ScenarioInputs
     from wispsim.models.chain import Prepared, fast_windows

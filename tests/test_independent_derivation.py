@@ -1,20 +1,27 @@
-"""Issue test 1: the modal solver against an independent derivation.
+"""The modal solver against an independent derivation, and the prescribed inputs against their
+definitions.
 
 ``wispsim.simulate(..., method="reference")`` (modal coordinates, Eqs. 8-32 with nu = 2n modes)
 must reproduce the physical-coordinate chain of ``tests/truths/exact_chain.py``: exact particle
 kinematics and Kane's equations in x_k, y_k, linearised numerically (central differences) about the
 straight chain, integrated with DOP853 (rtol 1e-11); the root moment straight from Eq. 52 with
 particle accelerations, linearised the same way.  With all 2n modes kept the modal transformation
-is invertible, so the two must agree to integration accuracy.  Tolerance: 1e-6 of each signal's
-peak.  The reference shares only the prescribed inputs with wispsim (omega(t), omega_dot(t) from
-``wispsim.motion.SpinHistory``; l, l_dot, l_ddot from ``wispsim.deployment.plan``).
+is invertible, so the two must agree to integration accuracy.
 
-Each case has all three omega components non-zero and varying (spin table), EI != EJ (catches
-swapped planes), an exit offset r != 0, and an extrusion that stays inside one stage (no switch).
-The responses are large for a 15-20 m boom, which does not matter: both models are linear.
+The truth shares nothing with wispsim but the scenario's numbers: omega(t), omega_dot(t) are the
+analytic function a spin table was sampled from (and its derivative) or Eq. 33 written again;
+l, l_dot, l_ddot come from the profile formulas (Eqs. 34/35, v sin^2) written again in the truth;
+n from the truth's own stage rule; EI from the tube's geometry.
+
+The quick case (default selection, a few seconds) has every term of Eqs. 18-20 and 31-32 active:
+all three omega components varying (a dense spin table), omega1 omega2 != 0, a fast smooth
+extrusion (l_ddot up to 0.063 m/s^2, above the centrifugal axial load), an exit offset r != 0,
+EI (from the tube) != EJ, and a damping ratio per mode.  The long cases are ``slow``.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -28,73 +35,152 @@ try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
 except ImportError:  # tests is a package
     from tests.truths import exact_chain as ec
 
-TOL = 1e-6
+RHO = 0.3644
+TUBE = {"youngs_modulus_Pa": 7.0e10, "tube_outer_diameter_m": 0.02, "tube_wall_m": 0.0015}  # EI = 263 N m^2
 
-SPIN_TABLE = {
-    "kind": "table",
-    "table_t_s": [0.0, 40.0, 90.0, 140.0, 200.0],
-    "table_omega_rad_s": [[0.012, -0.006, 0.009], [0.036, 0.018, 0.024], [0.030, -0.024, 0.036],
-                          [0.048, 0.012, -0.018], [0.042, -0.018, 0.030]],
+# Quick case: deviation measured 2.6e-8 (M1; x_k, y_k 4.5e-9) of the peak, from PCHIP through the
+# 0.25 s table against the analytic spin function the truth integrates (0.5 s rows: 3.4e-7).
+TOL_QUICK = 1e-7
+# Slow cases (Eq. 33, or a 0.5 s table over 200 s): measured at most 4.5e-9.
+TOL_SLOW = 2e-8
+
+
+PHASES = np.array([-0.75, math.pi - 0.75, -0.6])
+AMPS = np.array([0.012, 0.010, 0.015])
+MEANS = np.array([0.030, -0.020, 0.025])
+
+
+def spin_function(t, window=30.0):
+    """omega(t) in rad/s over 0..window: each component a sine arc of 1.5 rad around its steepest
+    point (|slope| >= 0.73 of its peak, so PCHIP's shape-preserving slopes stay accurate), all three
+    non-zero throughout."""
+    return MEANS + AMPS * np.sin(1.5 / window * t + PHASES)
+
+
+def spin_function_dot(t, window=30.0):
+    return 1.5 / window * AMPS * np.cos(1.5 / window * t + PHASES)
+
+
+def spin_table(window, dt):
+    times = np.arange(0.0, window + 0.5 * dt, dt)
+    return {"kind": "table", "table_t_s": times.tolist(),
+            "table_omega_rad_s": [spin_function(t, window).tolist() for t in times]}
+
+
+# ------------------------------------------------------------------ the inputs against their definitions
+def test_spin_table_rates_are_the_derivative_of_the_tabulated_function():
+    """PCHIP through samples of a smooth function: omega and omega_dot against the function and its
+    analytic derivative.  Measured (0.25 s rows): omega 5.3e-8, omega_dot 5.1e-5 of their peaks
+    (O(h^2): 2.0e-4 with 0.5 s rows)."""
+    s = Scenario.from_dict({"spin": spin_table(30.0, 0.25), "deployment": {"operation": "fixed",
+                                                                           "initial_length_m": 20.0, "hold_s": 30.0}})
+    t = np.linspace(0.0, 30.0, 977)
+    w, wd = SpinHistory.from_spin(s.spin)(t)
+    w_ref = np.array([spin_function(ti) for ti in t])
+    wd_ref = np.array([spin_function_dot(ti) for ti in t])
+    assert np.max(np.abs(w - w_ref)) < 2e-7 * np.max(np.abs(w_ref))
+    assert np.max(np.abs(wd - wd_ref)) < 1.5e-4 * np.max(np.abs(wd_ref))
+    w_after, wd_after = SpinHistory.from_spin(s.spin)(np.array([40.0]))
+    assert np.allclose(w_after[0], spin_function(30.0), rtol=1e-12) and np.all(wd_after == 0)  # held
+
+
+def test_each_spin_table_is_interpolated_on_its_own():
+    """Two tables in one process (the interpolants are cached): each gives its own rows back."""
+    t = np.array([0.0, 1.0, 2.0])
+    rows_a = [[0.01, 0.02, 0.03], [0.02, 0.01, 0.0], [0.0, 0.0, 0.01]]
+    rows_b = [[-0.01, 0.0, 0.02], [0.03, -0.02, 0.01], [0.01, 0.01, 0.01]]
+    for rows in (rows_a, rows_b, rows_a):
+        s = Scenario.from_dict({"spin": {"kind": "table", "table_t_s": t.tolist(), "table_omega_rad_s": rows}})
+        np.testing.assert_allclose(SpinHistory.from_spin(s.spin)(t)[0], rows, rtol=0, atol=1e-15)
+
+
+def test_spinup_is_eq33():
+    w = [0.004, -0.002, 0.003]
+    s = Scenario.from_dict({"spin": {"kind": "spinup", "omega_rad_s": w, "rise_time_s": 120.0}})
+    om, omd = ec.spinup(w, 120.0)
+    t = np.array([0.0, 7.0, 45.5, 60.0, 119.0, 120.0, 300.0])
+    got_w, got_wd = SpinHistory.from_spin(s.spin)(t)
+    np.testing.assert_allclose(got_w, [om(ti) for ti in t], rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(got_wd, [omd(ti) for ti in t], rtol=1e-13, atol=1e-18)
+
+
+DEPLOYMENTS = {
+    "smooth-extrude": {"operation": "extrude", "initial_length_m": 15.5, "final_length_m": 41.0,
+                       "profile": "smooth", "duration_s": 90.0},
+    "smooth-retract": {"operation": "retract", "initial_length_m": 40.0, "final_length_m": 12.0,
+                       "profile": "smooth", "duration_s": 70.0},
+    "paper-extrude-duration": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 150.0,
+                               "profile": "paper", "duration_s": 1000.0},
+    "paper-retract-duration": {"operation": "retract", "initial_length_m": 150.0, "final_length_m": 15.0,
+                               "profile": "paper", "duration_s": 800.0},
+    "paper-extrude-vmax": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 150.0,
+                           "profile": "paper"},
+    "paper-retract-vmax": {"operation": "retract", "initial_length_m": 150.0, "final_length_m": 15.0,
+                           "profile": "paper"},
 }
 
 
-def _scenario(n, L, profile, damping):
-    return {
-        "name": f"independent-n{n}",
-        "boom": {"mass_per_length_kg_m": 0.3644, "EI_Nm2": 150.0, "EJ_Nm2": 240.0},
-        "chain": {"link_length_m": L, "modes": 2 * n, "damping_ratio": damping, "exit_offset_m": 1.5},
-        "spin": SPIN_TABLE,
-        "deployment": {"operation": "extrude", "initial_length_m": (n + 0.1) * L,
-                       "final_length_m": (n + 0.9) * L, "profile": profile, "duration_s": 150.0,
-                       "hold_s": 50.0},
-        "output": {"dt_s": 1.0},
-    }
+def truth_profile(dep, T=1500.0, v_max=0.133):
+    if dep["profile"] == "smooth":
+        return ec.smooth_profile(dep["initial_length_m"], dep["final_length_m"], dep["duration_s"]), dep["duration_s"]
+    length, D, _ = ec.paper_profile(dep["operation"], dep["initial_length_m"], dep["final_length_m"], T,
+                                    duration=dep.get("duration_s"), v_max=None if "duration_s" in dep else v_max)
+    return length, D
 
 
-CASES = {
-    "n3-paper-undamped": (3, 5.0, "paper", 0.0),
-    "n3-paper-zeta0.05": (3, 5.0, "paper", 0.05),
-    "n5-smooth-undamped": (5, 3.0, "smooth", 0.0),
-    "n5-smooth-zeta-per-mode": (5, 3.0, "smooth", [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.10]),
-}
-
-_cache: dict = {}
-
-
-def _run(case):
-    if case in _cache:
-        return _cache[case]
-    n_expected, L, profile, damping = CASES[case]
-    s = Scenario.from_dict(_scenario(n_expected, L, profile, damping))
-    res = simulate(s, method="reference")
-    r = s.chain["exit_offset_m"]
-    p = plan(s.deployment, L)
-    n = int(p.n_initial)
-    spin = SpinHistory.from_spin(s.spin)
-    inputs = ec.Inputs.from_wispsim(spin, p, n, L, r)
-    EI, EJ = s.bending_stiffness
-    z = s.chain["damping_ratio"]
-    zeta = None if (np.isscalar(z) and z == 0) else z  # list: order x1, y1, x2, y2, ... as in the scenario
-    sol = ec.simulate_linear(n, L, s.boom["mass_per_length_kg_m"], EI, EJ, inputs, res.t, zeta=zeta, r=r)
-    M1, M2 = ec.root_moment_of(sol, inputs)
-    _cache[case] = (s, res, p, n, inputs, sol, M1, M2)
-    return _cache[case]
+@pytest.mark.parametrize("name", list(DEPLOYMENTS))
+def test_deployment_kinematics_stages_and_switches_are_the_profile_formulas(name):
+    """l, l_dot, l_ddot (Eqs. 34/35 with the paper's timing, or v sin^2), the duration, the first
+    stage and every switch time against the truth's formulas and its own root finding."""
+    dep, L = DEPLOYMENTS[name], 5.0
+    p = plan(Scenario.from_dict({"deployment": dep}).deployment, L)
+    length, D = truth_profile(dep)
+    assert p.t_end == pytest.approx(D, rel=1e-10)
+    t = np.concatenate([np.linspace(0.0, D, 173), [D + 50.0]])
+    got = np.array(p.kinematics(t)).T
+    want = np.array([length(ti) for ti in t])
+    for j, scale in enumerate(np.max(np.abs(want), axis=0)):
+        np.testing.assert_allclose(got[:, j], want[:, j], rtol=0, atol=1e-11 * scale)
+    l0, lf = dep["initial_length_m"], dep["final_length_m"]
+    assert p.n_initial == ec.first_stage(dep["operation"], l0, L)
+    np.testing.assert_allclose(p.switch_times, ec.switch_times(dep["operation"], length, l0, lf, D, L),
+                               rtol=0, atol=1e-8 * D)
+    assert len(p.switch_times) == abs(p.n_final - p.n_initial) > 0
 
 
+def test_bending_stiffness_from_the_tube_geometry():
+    s = Scenario.from_dict({"boom": dict(TUBE)})
+    EI = ec.tube_bending_stiffness(TUBE["youngs_modulus_Pa"], TUBE["tube_outer_diameter_m"], TUBE["tube_wall_m"])
+    assert s.bending_stiffness == pytest.approx((EI, EI), rel=1e-14)
+    s2 = Scenario.from_dict({"boom": {**TUBE, "EJ_Nm2": 300.0}})
+    assert s2.bending_stiffness == pytest.approx((EI, 300.0), rel=1e-14)
+
+
+# ------------------------------------------------------------------ the response against the truth
 def _dev(mine, theirs):
     mine, theirs = np.asarray(mine), np.asarray(theirs)
     return float(np.max(np.abs(mine - theirs)) / np.max(np.abs(mine)))
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("case", list(CASES))
-def test_modal_solver_reproduces_physical_chain(case):
-    s, res, p, n, inputs, sol, M1, M2 = _run(case)
-    # the scenario is what it claims: one stage, n as intended, omega fully 3-D and varying
-    assert n == CASES[case][0] and len(p.switch_times) == 0
-    assert np.all(np.asarray(res.n_links) == n)
-    w = np.array([inputs.at(t)[0] for t in res.t])
-    assert np.all(np.abs(w).min(axis=0) > 0) and np.all(np.ptp(w, axis=0) > 0.01)
+def compare(data, spin_fns, length, D, n, tol):
+    """Run wispsim (reference path, all 2n modes) and the truth on the same scenario numbers."""
+    s = Scenario.from_dict(data)
+    res = simulate(s, method="reference")
+    boom, chain = data["boom"], data["chain"]
+    EI = boom.get("EI_Nm2") or ec.tube_bending_stiffness(boom["youngs_modulus_Pa"], boom["tube_outer_diameter_m"],
+                                                        boom["tube_wall_m"])
+    EJ = boom.get("EJ_Nm2") or EI
+    L, r = chain["link_length_m"], chain["exit_offset_m"]
+    omega, omega_dot, breaks = spin_fns
+    inputs = ec.Inputs.stage(omega, omega_dot, length, n, L, r, breakpoints=(*breaks, D))
+    z = chain["damping_ratio"]
+    zeta = None if (np.isscalar(z) and z == 0) else z  # list: order x1, y1, x2, y2, ... in both
+    sol = ec.simulate_linear(n, L, boom["mass_per_length_kg_m"], EI, EJ, inputs, res.t, zeta=zeta, r=r)
+    M1, M2 = ec.root_moment_of(sol, inputs)
+    # the scenario is what it claims: one stage of n particles, omega fully 3-D and varying
+    assert np.all(np.asarray(res.n_links) == n) and len(res.switch_times) == 0
+    w = np.array([omega(t) for t in res.t])
+    assert np.all(np.abs(w[1:]).min(axis=0) > 0) and np.all(np.ptp(w, axis=0) > 0.1 * np.abs(w).max(axis=0))
     np.testing.assert_allclose(res.t, sol.t)
     devs = {
         "x1": _dev(sol.x[:, 0], res.tip_x),
@@ -104,21 +190,77 @@ def test_modal_solver_reproduces_physical_chain(case):
         "x_k": _dev(sol.x, np.asarray(res.x_particles)[:, :n]),
         "y_k": _dev(sol.y, np.asarray(res.y_particles)[:, :n]),
     }
-    print(case, {k: f"{v:.2e}" for k, v in devs.items()})
-    bad = {k: v for k, v in devs.items() if not v < TOL}
-    assert not bad, f"{case}: deviations relative to peak over {TOL:g}: {bad}"
+    print({k: f"{v:.2e}" for k, v in devs.items()})
+    bad = {k: v for k, v in devs.items() if not v < tol}
+    assert not bad, f"deviations relative to peak over {tol:g}: {bad}"
+    return s, res, sol, inputs
+
+
+def quick_case():
+    n, L, D, hold = 3, 5.0, 20.0, 10.0
+    l0, lf = (n + 0.1) * L, (n + 0.9) * L
+    data = {
+        "name": "independent-quick",
+        "boom": {**TUBE, "mass_per_length_kg_m": RHO, "EJ_Nm2": 330.0},
+        "chain": {"link_length_m": L, "modes": 2 * n, "damping_ratio": [0.01, 0.02, 0.03, 0.04, 0.05, 0.06],
+                  "exit_offset_m": 1.5},
+        "spin": spin_table(D + hold, 0.25),
+        "deployment": {"operation": "extrude", "initial_length_m": l0, "final_length_m": lf, "profile": "smooth",
+                       "duration_s": D, "hold_s": hold},
+        "output": {"dt_s": 0.5},
+    }
+    assert ec.first_stage("extrude", l0, L) == n
+    return data, (spin_function, spin_function_dot, ()), ec.smooth_profile(l0, lf, D), D, n
+
+
+def test_quick_case_every_term_against_the_physical_chain():
+    data, spin, length, D, n = quick_case()
+    s, res, sol, inputs = compare(data, spin, length, D, n, TOL_QUICK)
+    l_ddot = np.array([length(t)[2] for t in res.t])
+    w = np.array([spin[0](t) for t in res.t])
+    # l_ddot (0.063 m/s^2) above the centrifugal axial load (w1^2 + w2^2) l at its largest (0.052)
+    assert np.max(np.abs(l_ddot)) > np.max(w[:, 0] ** 2 + w[:, 1] ** 2) * data["deployment"]["final_length_m"]
+    assert np.all(np.abs(w[:, 0] * w[:, 1]) > 1e-4) and np.all(np.abs(w[:, 2]) > 0.01)
+
+
+SLOW_CASES = {  # n, L, profile, damping, spin
+    "n3-paper-spinup-undamped": (3, 5.0, "paper", 0.0, "spinup"),
+    "n3-paper-spinup-zeta0.05": (3, 5.0, "paper", 0.05, "spinup"),
+    "n5-smooth-table-undamped": (5, 3.0, "smooth", 0.0, "table"),
+    "n5-smooth-table-zeta-per-mode": (5, 3.0, "smooth", [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.10],
+                                      "table"),
+}
+
+
+def slow_case(case):
+    n, L, profile, damping, spin_kind = SLOW_CASES[case]
+    l0, lf, D, hold = (n + 0.1) * L, (n + 0.9) * L, 150.0, 50.0
+    if spin_kind == "spinup":
+        w_final, Tr = [0.04, -0.03, 0.035], 120.0
+        spin = {"kind": "spinup", "omega_rad_s": w_final, "rise_time_s": Tr}
+        fns = (*ec.spinup(w_final, Tr), (Tr,))
+    else:
+        W = D + hold
+        spin = spin_table(W, 0.5)
+        fns = (lambda t: spin_function(t, W), lambda t: spin_function_dot(t, W), ())
+    if profile == "paper":
+        length, D_truth, _ = ec.paper_profile("extrude", l0, lf, 1500.0, duration=D)
+    else:
+        length, D_truth = ec.smooth_profile(l0, lf, D), D
+    data = {
+        "name": f"independent-{case}",
+        "boom": {"mass_per_length_kg_m": RHO, "EI_Nm2": 150.0, "EJ_Nm2": 240.0},
+        "chain": {"link_length_m": L, "modes": 2 * n, "damping_ratio": damping, "exit_offset_m": 1.5},
+        "spin": spin,
+        "deployment": {"operation": "extrude", "initial_length_m": l0, "final_length_m": lf, "profile": profile,
+                       "duration_s": D, "hold_s": hold},
+        "output": {"dt_s": 1.0},
+    }
+    return data, fns, length, D_truth, n
 
 
 @pytest.mark.slow
-def test_case_is_sensitive_to_the_eq32_omega1_omega2_sign():
-    """The printed Eq. 32 has (-w3_dot - w1 w2) where (-w3_dot + w1 w2) belongs; that error would
-    change M2 by 2 w1 w2 sum_k m_k (Z_k - r) y_k.  In these cases that is far above the tolerance,
-    so the comparison above does test the term."""
-    s, res, p, n, inputs, sol, M1, M2 = _run("n3-paper-undamped")
-    ch = sol.chain
-    P = [inputs.at(t) for t in sol.t]
-    w = np.array([q[0] for q in P])
-    d = np.array([q[2] for q in P])
-    Zr = d[:, None] - ch.r + (n - np.arange(1, n + 1) + 1)[None, :] * ch.L  # Z_k - r
-    delta = 2 * w[:, 0] * w[:, 1] * np.sum(ch.m * Zr * sol.y, axis=1)
-    assert np.max(np.abs(delta)) > 1e3 * TOL * np.max(np.abs(M2))
+@pytest.mark.parametrize("case", list(SLOW_CASES))
+def test_modal_solver_reproduces_physical_chain(case):
+    data, fns, length, D, n = slow_case(case)
+    compare(data, fns, length, D, n, TOL_SLOW)

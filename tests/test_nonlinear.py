@@ -87,7 +87,7 @@ def test_accelerations_match_dense_lagrangian(n):
         got = st.rhs(np.concatenate([u, ud]), w, wd, d, dd, ddd, damping=False)[2 * n:]
         worst = max(worst, np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
         assert st.potential(u) == pytest.approx(float(ec.potential(ch, u[None])[0]), rel=1e-13)
-    assert worst < 1e-11
+    assert worst < 6e-15  # measured 1.5e-15 (n = 8): the two formulations agree to round-off
 
 
 def test_damping_is_modal_on_every_mode_and_matches_reference():
@@ -160,7 +160,7 @@ def test_jacobi_integral_conserved_from_a_large_deflection():
     Y = m.propagate(y0, n, t)
     H, kin = _jacobi(m, n, omega, L, Y)
     assert np.ptp(kin) > 0.3 * kin.max()  # energy really moves between kinetic and potential
-    assert np.max(np.abs(H - H[0])) < 1e-8 * kin.max()
+    assert np.max(np.abs(H - H[0])) < 2e-9 * kin.max()  # measured 4.8e-10
     # ... and the state is genuinely nonlinear: the exact linearisation's acceleration differs
     lin = Model(sc, linearised=True)
     f_nl, f_lin = m.deriv(0.0, y0, n), lin.deriv(0.0, y0, n)
@@ -174,7 +174,7 @@ def test_jacobi_integral_with_the_production_integrator():
     m = Model(sc, tol=1e-5, linearisation="fd")
     Y = m.propagate(y0, n, t)
     H, kin = _jacobi(m, n, omega, L, Y)
-    assert np.max(np.abs(H - H[0])) < 1e-5 * kin.max()
+    assert np.max(np.abs(H - H[0])) < 1e-6 * kin.max()  # measured 2.8e-7
 
 
 def test_switch_state_is_exact():
@@ -222,16 +222,16 @@ def test_exponential_integrator_matches_dop853_across_a_switch():
     r_ref = ref.outputs(*ref.integrate(t))
     r_fast = fast.outputs(*fast.integrate(t))
     assert list(r_fast.n_links[[0, -1]]) == [3, 4]
-    assert series_rel(r_fast.tip_y, r_ref.tip_y) < 1e-6
-    assert series_rel(r_fast.root_moment, r_ref.root_moment) < 1e-6
+    assert series_rel(r_fast.tip_y, r_ref.tip_y) < 3e-8  # measured 7.2e-9
+    assert series_rel(r_fast.root_moment, r_ref.root_moment) < 3e-7  # measured 6.9e-8
 
 
 def test_fig1_cost_is_bounded():
     """Fig. 1 (L = 5 m, 27 switches, 1990 s) takes ~14k right-hand-side evaluations (a few seconds);
-    a deterministic count, unlike wall time on a shared machine."""
+    a deterministic count, unlike wall time on a shared machine.  (Its response is checked against
+    the linear model with all modes in test_paper_cases_agree_with_linear_all_modes.)"""
     r = simulate_nonlinear(wispsim.preset("fig1"))
     assert r.solver_stats["rhs_evaluations"] < 20_000
-    assert r.summary["peak_tip_y_m"] == pytest.approx(1.02836, rel=1e-4)
 
 
 # ------------------------------------------------------------------------------------ vs linear model

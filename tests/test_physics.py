@@ -1,4 +1,4 @@
-"""The model against independent truths (issue 2, tests 2-7): closed forms, a continuum FE model
+"""The model against independent truths: closed forms, a continuum FE model
 (tests/truths/continuum.py), conservation laws and the paper's qualitative findings."""
 
 import math
@@ -8,10 +8,10 @@ import pytest
 
 import wispsim
 from wispsim.chain import spring_moduli, stiffness_matrix
-from wispsim.equations import coefficients
 from wispsim.modal import build_tables, plane_modes, reprojection
 from wispsim import spinning_frequencies
 from truths import continuum
+from truths import exact_chain as ec
 
 RHO, EI = 0.3644, continuum.wisp_EI()
 BETA_L = np.array([1.87510407, 4.69409113, 7.85475744])
@@ -46,7 +46,7 @@ def test_chain_frequencies_converge_to_cantilever():
         errors.append(np.abs(np.sqrt(lam) / exact - 1))
     errors = np.array(errors)
     assert np.all(np.diff(errors, axis=0) < 0), errors  # each mode converges monotonically
-    assert errors[-1].max() < 2e-3
+    assert errors[-1].max() < 3e-4  # measured 9.3e-5 (mode 3, L = 0.5 m)
 
 
 def test_modes_mass_normalised_and_signed():
@@ -73,7 +73,7 @@ def test_spinning_frequencies_match_rotating_continuum():
     chain = spinning_frequencies(sc, ell)["spinning"][:4]
     flap, lag = continuum.rotating_frequencies(EI, RHO, ell, spin, 2, n_elements=60)
     expected = np.sort(np.concatenate([flap, lag]))
-    assert np.allclose(chain, expected, rtol=0.01), (chain, expected)
+    assert np.allclose(chain, expected, rtol=1e-3), (chain, expected)  # measured 3.6e-4 (lag/flap 2)
     nonrot = continuum.cantilever_frequencies(EI, RHO, ell, 2)
     assert flap[0] > 1.1 * nonrot[0]  # the check is not trivial: stiffening is large here
     assert np.allclose(lag**2, flap**2 - spin**2, rtol=1e-8)
@@ -94,23 +94,26 @@ def _fig4_errors(L, ref):
 
 
 def test_fig4_agrees_with_continuum_and_improves_with_smaller_links(fig4_continuum):
+    """Measured: L = 5 m peak 1.03e-3, rms 4.4e-4; L = 1 m peak 1.03e-4, rms 5.3e-5 (of the peak).
+    Halving the damping moves the L = 5 m peak by 4.4e-3, the rms by 1.8e-2: both fail."""
     peak5, rms5, r5 = _fig4_errors(5.0, fig4_continuum)
     peak1, rms1, _ = _fig4_errors(1.0, fig4_continuum)
-    assert peak5 < 0.01 and rms5 < 0.02, (peak5, rms5)
-    assert rms1 < rms5
-    assert np.abs(r5.tip_x).max() == 0.0
+    assert peak5 < 3e-3 and rms5 < 1.3e-3, (peak5, rms5)
+    assert peak1 < 3e-4 and rms1 < 1.5e-4, (peak1, rms1)
 
 
 # --- 5. the paper's findings ------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def paper_runs():
-    return {name: wispsim.simulate(wispsim.preset(name)) for name in ("fig1", "fig2", "fig5", "fig6")}
+    return {name: wispsim.simulate(wispsim.preset(name)) for name in ("fig1", "fig2", "fig4", "fig5", "fig6")}
 
 
 def test_spin_normal_to_boom_gives_no_x_deflection(paper_runs):
-    for name in ("fig1", "fig2"):
-        assert np.abs(paper_runs[name].tip_x).max() < 1e-12  # round-off of the re-projection only
-        assert np.abs(paper_runs[name].tip_y).max() > 0.1
+    """omega along b1 loads only the b2 plane (Coriolis -2 w1 d' and Euler w1' Z along b2)."""
+    for name in ("fig1", "fig2", "fig4"):
+        peak_y = np.abs(paper_runs[name].tip_y).max()
+        assert peak_y > 0.1
+        assert np.abs(paper_runs[name].tip_x).max() < 1e-15 * peak_y  # measured 4e-17: re-projection round-off
 
 
 def test_coriolis_direction():
@@ -129,14 +132,15 @@ def test_deflection_scales_with_spin_rate():
         w = [scale * c for c in base.spin["omega_rad_s"]]
         peaks.append(np.abs(wispsim.simulate(base.with_overrides({"spin.omega_rad_s": w})).tip_y).max())
     ratios = np.array(peaks) / np.array([0.25, 0.5, 1.0])
-    assert np.allclose(ratios / ratios[0], 1.0, atol=0.02), ratios  # linear in spin within 2 %
+    # linear in spin but for centrifugal stiffening (~w^2): measured 1.1 % at the full rate
+    assert np.allclose(ratios / ratios[0], 1.0, atol=0.02), ratios
 
 
 def test_deflection_scales_with_extrusion_speed():
     base = wispsim.preset("fig1").with_overrides({"deployment.profile": "smooth", "deployment.duration_s": 2000.0})
     slow = np.abs(wispsim.simulate(base).tip_y).max()
     fast = np.abs(wispsim.simulate(base.with_overrides({"deployment.duration_s": 1000.0})).tip_y).max()
-    assert fast / slow == pytest.approx(2.0, rel=0.15)
+    assert fast / slow == pytest.approx(2.0, rel=0.02)  # Coriolis load ~ speed: measured 1.989
 
 
 def test_retraction_deflects_more_than_extrusion(paper_runs):
@@ -163,28 +167,51 @@ def test_600s_deployment_deflects_far_more():
 
 
 # --- 6. conservation --------------------------------------------------------------------------
-@pytest.mark.parametrize("method,tol", [("reference", 1e-8), ("fast", 1e-7)])
-def test_jacobi_integral_conserved(method, tol):
-    """Constant w (all components), fixed length, zeta = 0: 1/2 q'q' + 1/2 q(W^2 + K)q - f q is constant."""
-    w = [0.01, -0.006, 0.004]
-    sc = wispsim.Scenario.from_dict({
-        "chain": {"link_length_m": 5.0, "modes": 6, "damping_ratio": 0.0},
-        "spin": {"kind": "constant", "omega_rad_s": w},
-        "deployment": {"operation": "fixed", "initial_length_m": 60.0, "hold_s": 400.0},
-        "output": {"dt_s": 2.0}})
-    r = wispsim.simulate(sc, method=method)
-    from wispsim.inputs import ScenarioInputs
-    from wispsim.models.chain import Prepared
+def jacobi_integral_linear_chain(res, n, L, rho, EI, EJ, omega, d):
+    """h = T2 - T0 + V of the linearised chain in B (constant omega, fixed d), from the particles'
+    energies with the truth's masses and stiffness, independent of the code's G, K, f:
+        T2 = 1/2 sum m_k (x_k'^2 + y_k'^2),  V = 1/2 (x^T Kx x + y^T Ky y),
+        T0 = 1/2 sum m_k |omega x r_k|^2 to second order, with r_k = (x_k, y_k, Z_k - f_k),
+             Z_k = d + (n - k + 1) L, f_k = sum_{l >= k} ((x_l - x_{l+1})^2 + (y_l - y_{l+1})^2)/(2L):
+        |omega x r|^2 = (w2^2 + w3^2) x^2 + (w1^2 + w3^2) y^2 - 2 w1 w2 x y - 2 w3 Z (w1 x + w2 y)
+                        - 2 (w1^2 + w2^2) Z f + const.
+    Particle velocities: x = q A^T holds at every output, so A^T is recovered from the outputs by least
+    squares and x' = q' A^T."""
+    x, y = np.asarray(res.x_particles)[:, :n], np.asarray(res.y_particles)[:, :n]
+    At = np.linalg.lstsq(res.q, x, rcond=None)[0]
+    Bt = np.linalg.lstsq(res.q, y, rcond=None)[0]
+    assert np.max(np.abs(res.q @ At - x)) < 1e-12 * np.max(np.abs(x))
+    xd, yd = res.qdot @ At, res.qdot @ Bt
+    m = ec.masses(n, L, rho)
+    Kx, Ky = ec.stiffness_matrices(n, L, EI, EJ)
+    w1, w2, w3 = omega
+    Z = d + (n - np.arange(1, n + 1) + 1) * L
+    dx = x - np.concatenate([x[:, 1:], np.zeros((len(x), 1))], axis=1)
+    dy = y - np.concatenate([y[:, 1:], np.zeros((len(y), 1))], axis=1)
+    f = np.flip(np.cumsum(np.flip(dx**2 + dy**2, axis=1), axis=1), axis=1) / (2 * L)
+    cross2 = ((w2**2 + w3**2) * x**2 + (w1**2 + w3**2) * y**2 - 2 * w1 * w2 * x * y
+              - 2 * w3 * Z * (w1 * x + w2 * y) - 2 * (w1**2 + w2**2) * Z * f)
+    T2 = 0.5 * np.sum(m * (xd**2 + yd**2), axis=1)
+    V = 0.5 * (np.einsum("ti,ij,tj->t", x, Kx, x) + np.einsum("ti,ij,tj->t", y, Ky, y))
+    return T2 - 0.5 * np.sum(m * cross2, axis=1) + V, T2
 
-    prep = Prepared(ScenarioInputs(sc))
-    n = np.array([prep.plan.n_initial])
-    d = np.array([prep.r + 60.0 - n[0] * prep.L])
-    G, K, f = coefficients(prep.tb, n, np.array([w]), np.zeros((1, 3)), d, np.zeros(1), np.zeros(1))
-    G, K, f = G[0], K[0] + np.diag(prep.tb.omega[n[0] - 1] ** 2), f[0]
-    assert np.allclose(G, -G.T) and np.allclose(K, K.T)
-    H = 0.5 * np.einsum("ti,ti->t", r.qdot, r.qdot) + 0.5 * np.einsum("ti,ij,tj->t", r.q, K, r.q) - r.q @ f
-    kinetic = 0.5 * np.einsum("ti,ti->t", r.qdot, r.qdot)
-    assert kinetic.max() > 1e-6  # the beam does move
+
+# Measured ptp(h) / max(T2): reference 9.7e-12, fast 4.6e-12 (constant coefficients: Magnus-4 is exact).
+@pytest.mark.parametrize("method,tol", [("reference", 4e-11), ("fast", 4e-11)])
+def test_jacobi_integral_conserved(method, tol):
+    """Constant omega (all components), fixed length, zeta = 0: the Jacobi integral is constant."""
+    w, L, ell, r = [0.01, -0.006, 0.004], 5.0, 60.0, 0.7
+    EJ = 1.5 * EI
+    sc = wispsim.Scenario.from_dict({
+        "boom": {"EJ_Nm2": EJ},
+        "chain": {"link_length_m": L, "modes": 6, "damping_ratio": 0.0, "exit_offset_m": r},
+        "spin": {"kind": "constant", "omega_rad_s": w},
+        "deployment": {"operation": "fixed", "initial_length_m": ell, "hold_s": 400.0},
+        "output": {"dt_s": 2.0}})
+    res = wispsim.simulate(sc, method=method)
+    n = ec.first_stage("fixed", ell, L)
+    H, kinetic = jacobi_integral_linear_chain(res, n, L, RHO, EI, EJ, w, r + ell - n * L)
+    assert np.ptp(kinetic) > 0.5 * kinetic.max() > 0  # the beam moves, energy changes form
     assert np.ptp(H) < tol * kinetic.max()
 
 
@@ -233,5 +260,5 @@ def test_switch_jumps_in_M_are_a_model_property_of_order_L():
     j5, r5 = _switch_jumps(5.0)
     j1, r1 = _switch_jumps(1.0)
     assert len(r5.switch_times) == 26 and len(r1.switch_times) == 134
-    assert j1.max() < 0.3 * j5.max()
-    assert np.abs(np.diff(r5.tip_y)).max() < 0.02 * np.abs(r5.tip_y).max()  # positions stay continuous
+    assert j1.max() / j5.max() == pytest.approx(0.2, rel=0.1)  # L ratio 1/5; measured 0.205
+    assert np.abs(np.diff(r5.tip_y)).max() < 0.02 * np.abs(r5.tip_y).max()  # continuous: measured 4.7e-3

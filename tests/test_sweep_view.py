@@ -17,7 +17,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 if str(APP) not in sys.path:
     sys.path.insert(0, str(APP))
 
-sweep_view = pytest.importorskip("sweep_view")
+import sweep_view  # noqa: E402  (the app's own module: an import error must fail, not skip)
 sw = importlib.import_module("wispsim.sweep")
 sweep_run = importlib.import_module("wispsim.sweep.run")  # where the runners look up run_chunk
 

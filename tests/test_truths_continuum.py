@@ -167,7 +167,6 @@ def test_quasistatic_euler_load_sign_and_size(hub):
     assert r["tip_y"][-1] == pytest.approx(tip, rel=1e-5)
     assert r["root_moment_equilibrium"][-1] == pytest.approx(moment, rel=1e-5)
     assert r["root_moment"][-1] == pytest.approx(moment, rel=2e-3)   # EI y''(0): O(h^2)
-    assert np.all(r["tip_x"] == 0.0)
 
 
 def test_moment_identity_and_modal_convergence_dynamic():
@@ -199,7 +198,6 @@ def test_fig4_case_runs_fast_and_is_converged():
     assert elapsed < 20.0
     r6 = cm.fig4_reference(n_elements=20, n_modes=6, dt=2.0)
     np.testing.assert_allclose(r["tip_y"], r6["tip_y"], atol=1e-5)
-    assert np.all(r["tip_x"] == 0.0)
     i = int(np.argmax(r["tip_y"]))
     assert 0.85 < r["tip_y"][i] < 0.95 and 120.0 <= r["t"][i] <= 160.0   # lags behind, +b2
     # spin profile of Eq. 33 is continuous at 300 s

@@ -1,8 +1,9 @@
 """Independent physical-coordinate reference of the Banerjee & Kane particle chain.
 
-This module is a *truth computed another way* for the modal solver in ``wispsim``.  It never
-imports wispsim's physics (``wispsim.chain``, ``.modal``, ``.equations``, ``.integrate``,
-``.simulate``).  It works in the minimal physical coordinates of the chain, with the EXACT
+This module is a *truth computed another way* for the modal solver in ``wispsim``.  It imports
+nothing from wispsim, and computes its own inputs: the spin-up of Eq. 33, the deployment profiles
+of Eqs. 34/35 and the smooth profile, the stage and switch times, the tube's bending stiffness
+(see "Prescribed inputs" below).  It works in the minimal physical coordinates of the chain, with the EXACT
 (nonlinear) link constraints, and only linearises numerically, by central finite differences of
 the exact right-hand side.  No modal sum, no G/K/f matrix of the paper appears here.
 
@@ -96,12 +97,14 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import eigh
+from scipy.optimize import brentq
 
 __all__ = [
     "ChainParams", "Inputs", "spring_moduli", "masses", "stiffness_matrices", "stiffness_matrix",
     "accelerations", "linearize", "LinearModel", "simulate_linear", "LinearSolution",
     "root_moment_eq52", "root_moment_exact", "static_deflection", "jacobi_integral",
-    "simulate_nonlinear", "chain_frequencies", "damping_matrix",
+    "simulate_nonlinear", "chain_frequencies", "damping_matrix", "tube_bending_stiffness", "spinup",
+    "smooth_profile", "paper_profile", "first_stage", "switch_times",
 ]
 
 
@@ -190,19 +193,113 @@ class Inputs:
         return cls(lambda t: w, lambda t: np.zeros(3), lambda t: d + d_dot * t, lambda t: d_dot, lambda t: 0.0)
 
     @classmethod
-    def from_wispsim(cls, spin_history, deployment_plan, n: int, L: float, r: float):
-        """omega from ``wispsim.motion.SpinHistory``; (l, l_dot, l_ddot) from a
-        ``wispsim.deployment.plan(...)``; d = r + l - n L (one stage: n fixed)."""
+    def stage(cls, omega, omega_dot, length, n: int, L: float, r: float, breakpoints=()):
+        """One stage of n free particles: omega, omega_dot callables; ``length(t)`` returns the
+        outside length and its rates (l, l_dot, l_ddot); d = r + l - n L."""
         def _all(t):
-            w, wd = spin_history(np.asarray(float(t)))
-            ell, ell_d, ell_dd = (float(np.asarray(v).reshape(-1)[0]) for v in
-                                  deployment_plan.kinematics(np.asarray([float(t)])))
-            return np.asarray(w, float).reshape(3), np.asarray(wd, float).reshape(3), r + ell - n * L, ell_d, ell_dd
+            ell, ell_d, ell_dd = length(t)
+            return omega(t), omega_dot(t), r + ell - n * L, ell_d, ell_dd
 
-        bps = [float(b) for b in np.atleast_1d(spin_history.breakpoints)]
-        bps.append(float(deployment_plan.t_end))
         return cls(lambda t: _all(t)[0], lambda t: _all(t)[1], lambda t: _all(t)[2], lambda t: _all(t)[3],
-                   lambda t: _all(t)[4], breakpoints=tuple(bps), all_at_once=_all)
+                   lambda t: _all(t)[4], breakpoints=tuple(breakpoints), all_at_once=_all)
+
+
+# ----------------------------------------------------------------------------------------------
+# Prescribed inputs written again from their definitions (the paper's Eqs. 33-35, the tube)
+# ----------------------------------------------------------------------------------------------
+def tube_bending_stiffness(E: float, D: float, wall: float) -> float:
+    """E I of a circular tube, I = pi (D^4 - (D - 2 wall)^4) / 64."""
+    return E * math.pi * (D**4 - (D - 2.0 * wall) ** 4) / 64.0
+
+
+def spinup(omega_final, rise_time: float):
+    """Eq. 33 for a final vector w over Tr: omega = w [t/Tr - sin(2 pi t/Tr)/(2 pi)] up to Tr, then w.
+    Returns (omega(t), omega_dot(t))."""
+    w = np.asarray(omega_final, float)
+    Tr = float(rise_time)
+
+    def omega(t):
+        if t >= Tr:
+            return w.copy()
+        return w * (t / Tr - math.sin(2.0 * math.pi * t / Tr) / (2.0 * math.pi))
+
+    def omega_dot(t):
+        if t >= Tr or t < 0:
+            return np.zeros(3)
+        return w * (1.0 - math.cos(2.0 * math.pi * t / Tr)) / Tr
+
+    return omega, omega_dot
+
+
+def smooth_profile(l0: float, lf: float, duration: float):
+    """Speed (lf - l0)(2/D) sin^2(pi t/D) over 0 <= t <= D, then held: length(t) -> (l, l_dot, l_ddot)."""
+    D = float(duration)
+    delta = lf - l0
+
+    def length(t):
+        if t >= D:
+            return lf, 0.0, 0.0
+        a = math.pi * t / D
+        return (l0 + delta * (t / D - math.sin(2.0 * a) / (2.0 * math.pi)),
+                2.0 * delta / D * math.sin(a) ** 2, 2.0 * math.pi * delta / D**2 * math.sin(2.0 * a))
+
+    return length
+
+
+def paper_profile(operation: str, l0: float, lf: float, t_max: float, duration: float | None = None,
+                  v_max: float | None = None):
+    """Eqs. 34/35 with the paper's timing: the retraction runs Eq. 35, s = v [1 - ((T - t)/T)^3],
+    from t = 0; the extrusion is its time reverse, Eq. 34 s = v [1 - (tau/T)^3] with tau = t + T - D,
+    so that it ends at zero speed.  Either ``duration`` D (v fitted) or ``v_max`` (D solved) is given.
+    Returns (length(t), D, v)."""
+    T = float(t_max)
+    sign = 1.0 if operation == "extrude" else -1.0
+    dist = abs(lf - l0)
+
+    def covered_retraction(t, v):  # integral of Eq. 35 from 0 to t, written out
+        return v * (t - (T**4 - (T - t) ** 4) / (4.0 * T**3))
+
+    if duration is None:
+        D = brentq(lambda t: covered_retraction(t, v_max) - dist, 0.0, T, xtol=1e-13, rtol=1e-15)
+        v = float(v_max)
+    else:
+        D = float(duration)
+        v = dist / covered_retraction(D, 1.0)
+
+    def length(t):
+        if t >= D:
+            return lf, 0.0, 0.0
+        if sign < 0:  # Eq. 35 at tau = t
+            return l0 - covered_retraction(t, v), -v * (1.0 - ((T - t) / T) ** 3), -3.0 * v * (T - t) ** 2 / T**3
+        tau = t + T - D  # Eq. 34
+        covered = v * (t - (tau**4 - (T - D) ** 4) / (4.0 * T**3))
+        return l0 + covered, v * (1.0 - (tau / T) ** 3), -3.0 * v * tau**2 / T**3
+
+    return length, D, v
+
+
+def first_stage(operation: str, l0: float, L: float) -> int:
+    """Free particles at t = 0 (l = d - r + n L): an extrusion starts with d in [r, r + L), a
+    retraction or a fixed length with d in (r, r + L], so that one starting on a multiple of L
+    starts with d = r + L (at least one particle)."""
+    if operation == "extrude":
+        return int(math.floor(l0 / L + 1e-9))
+    return max(int(math.ceil(l0 / L - 1e-9)) - 1, 1)
+
+
+def switch_times(operation: str, length, l0: float, lf: float, duration: float, L: float) -> np.ndarray:
+    """Times in (0, D) at which the outside length crosses a multiple of L (a stage switch), by
+    root finding on length(t)."""
+    lo, hi = sorted((l0, lf))
+    multiples = np.arange(math.floor(lo / L) + 1, math.ceil(hi / L)) * L
+    multiples = multiples[(multiples > lo + 1e-9 * L) & (multiples < hi - 1e-9 * L)]
+    grid = np.linspace(0.0, duration, 2001)
+    ls = np.array([length(t)[0] for t in grid])
+    out = []
+    for m in multiples:
+        j = int(np.nonzero(np.sign(ls - m) != np.sign(ls[0] - m))[0][0])
+        out.append(brentq(lambda t: length(t)[0] - m, grid[j - 1], grid[j], xtol=1e-12, rtol=1e-15))
+    return np.sort(np.array(out))
 
 
 # ----------------------------------------------------------------------------------------------
