@@ -33,10 +33,10 @@ class DivergenceError(SimulationError):
     """The integration produced non-finite numbers."""
 
 
-def augmented_matrices(tb, n, t, inputs, zeta):
-    """A(t) of the augmented first-order system for each time in ``t`` (stage ``n`` per time)."""
-    omega, omega_dot, d, d_dot, d_ddot = inputs(t, n)
-    Kt, Dt, f = system_matrices(tb, n, omega, omega_dot, d, d_dot, d_ddot, zeta)
+def augmented_matrices(tb, n, inp, zeta):
+    """A(t) of the augmented first-order system at evaluated inputs ``inp`` = (omega, omega_dot, d,
+    d_dot, d_ddot), stage ``n`` per row."""
+    Kt, Dt, f = system_matrices(tb, n, *inp, zeta)
     N, nu = f.shape
     A = np.zeros((N, 2 * nu + 1, 2 * nu + 1))
     A[:, :nu, nu : 2 * nu] = np.eye(nu)
@@ -44,6 +44,18 @@ def augmented_matrices(tb, n, t, inputs, zeta):
     A[:, nu : 2 * nu, nu : 2 * nu] = -Dt
     A[:, nu : 2 * nu, 2 * nu] = f
     return A
+
+
+def distinct_runs(*columns) -> tuple[np.ndarray, np.ndarray]:
+    """Rows where any column changes from the row before: (first row of each run, run index of every row).
+
+    Identical consecutive rows (a held length under constant spin) give identical coefficients, so
+    they are computed once and gathered.
+    """
+    key = np.column_stack([np.reshape(c, (len(c), -1)) for c in columns])
+    new = np.ones(len(key), bool)
+    new[1:] = np.any(key[1:] != key[:-1], axis=1)
+    return np.flatnonzero(new), np.cumsum(new) - 1
 
 
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
@@ -104,6 +116,9 @@ def step_exponentials(A1, A2, h, chunk=1024):
 
     Runs of identical exponents (a held length under constant spin) are exponentiated once; the rest
     is worked in chunks that stay in cache (large stacks of small matrices are memory-bound).
+    State s = [q, q', 1]: each exponent X is balanced first, exp(X) = D exp(D^-1 X D) D^-1 with
+    D = diag(I, c I, 1) and c a power of 2 near sqrt(|X_q'q| / |X_qq'|) (~ the modal frequency), so
+    the scaling is exact and ||X|| drops from ~Omega^2 h to ~Omega h: about half the squarings.
     """
     hh = h[:, None, None]
     X = 0.5 * hh * (A1 + A2) + (math.sqrt(3) / 12) * hh**2 * (A2 @ A1 - A1 @ A2)
@@ -111,9 +126,22 @@ def step_exponentials(A1, A2, h, chunk=1024):
     new_run[1:] = np.any(X[1:] != X[:-1], axis=(1, 2))
     starts = np.nonzero(new_run)[0]
     distinct = X[starts]
+    nu = (X.shape[-1] - 1) // 2
+    q, v, one = slice(0, nu), slice(nu, 2 * nu), 2 * nu
+    upper = np.abs(distinct[:, q, v]).sum(axis=(1, 2))
+    lower = np.abs(distinct[:, v, q]).sum(axis=(1, 2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.round(0.5 * np.log2(lower / upper))
+    c = np.where(np.isfinite(e), 2.0 ** np.clip(np.nan_to_num(e), -500, 500), 1.0)[:, None, None]
+    distinct[:, q, v] *= c
+    distinct[:, v, q] /= c
+    distinct[:, v, one] /= c[:, :, 0]
     E = np.empty_like(distinct)
     for a in range(0, len(starts), chunk):
         E[a : a + chunk] = expm_batch(distinct[a : a + chunk])
+    E[:, q, v] /= c
+    E[:, v, q] *= c
+    E[:, v, one] *= c[:, :, 0]
     return E[np.cumsum(new_run) - 1]
 
 
@@ -135,9 +163,11 @@ def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
     Returns the states at every node (len(nodes), 2 nu + 1), states at switch nodes taken after the switch.
     """
     h = np.diff(nodes)
-    A1 = augmented_matrices(tb, stage, nodes[:-1] + GAUSS[0] * h, inputs, zeta)
-    A2 = augmented_matrices(tb, stage, nodes[:-1] + GAUSS[1] * h, inputs, zeta)
-    E = apply_switches(tb, step_exponentials(A1, A2, h), stage, switch_after)
+    in1, in2 = inputs(nodes[:-1] + GAUSS[0] * h, stage), inputs(nodes[:-1] + GAUSS[1] * h, stage)
+    starts, run = distinct_runs(stage, h, *in1, *in2)
+    A1 = augmented_matrices(tb, stage[starts], [a[starts] for a in in1], zeta)
+    A2 = augmented_matrices(tb, stage[starts], [a[starts] for a in in2], zeta)
+    E = apply_switches(tb, step_exponentials(A1, A2, h[starts])[run], stage, switch_after)
     s = s0
     trajectory = [s0]
     for Ei in list(E):
