@@ -28,7 +28,7 @@ from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
 import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
-from report import report_html  # noqa: E402
+from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 
 log = logging.getLogger("wispsim.app")
@@ -392,7 +392,10 @@ def create_app():
     dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
                                       filename="wispsim-fig1.json", label="Download scenario (JSON)",
                                       button_type="default", css_classes=["ws-dl-json"], sizing_mode="stretch_width")
-    dl_report = pn.widgets.FileDownload(callback=lambda: io.StringIO(report_html(state)),
+    async def report_file():
+        return io.StringIO(await report_html_off_loop(state))
+
+    dl_report = pn.widgets.FileDownload(callback=report_file,
                                         filename="wispsim-fig1-report.html", label="Download report (HTML)",
                                         button_type="default", css_classes=["ws-dl-report"],
                                         sizing_mode="stretch_width")

@@ -7,9 +7,11 @@ and the dashboard's CSS are inlined, so the file opens on a machine with no netw
 
 from __future__ import annotations
 
+import asyncio
 import datetime
 import html
 import pathlib
+import types
 
 from bokeh.embed import components
 from bokeh.embed.bundle import bundle_for_objs_and_resources
@@ -34,7 +36,7 @@ h1 {{ font-size: 20px; color: #1b3a5c; margin: 0 0 4px 0; }}
 .ws-report-meta {{ font-size: 12.5px; color: #56627a; margin-bottom: 12px; }}
 .ws-report-plots {{ max-width: 1100px; margin: 12px 0; }}
 pre.ws-report-scenario {{ background: #f4f6f9; border: 1px solid #d5dbe3; border-radius: 6px; padding: 8px 12px;
-  font-size: 12px; overflow-x: auto; }}
+  font-size: 12px; white-space: pre-wrap; overflow-wrap: anywhere; }}
 </style>
 </head>
 <body>
@@ -51,8 +53,23 @@ pre.ws-report-scenario {{ background: #f4f6f9; border: 1px solid #d5dbe3; border
 """
 
 
+def snapshot(state) -> types.SimpleNamespace:
+    """What the report draws, taken from the session's state at one instant."""
+    return types.SimpleNamespace(result=state.result, generation=state.generation, cursor=state.cursor,
+                                 pinned=list(state.pinned), nonlinear_result=state.nonlinear_result,
+                                 beam_result=state.beam_result)
+
+
+async def report_html_off_loop(state) -> str:
+    """``report_html`` of a snapshot, in a worker thread: building and serializing the figures
+    takes ~1 s, which on the event loop would stall every session of the server. No context is
+    copied into the thread (``run_in_executor``), so the figures see no session document."""
+    return await asyncio.get_running_loop().run_in_executor(None, report_html, snapshot(state))
+
+
 def report_html(state) -> str:
-    """The report of ``state``'s shown result (an AppState); "" if no run has finished."""
+    """The report of ``state``'s shown result (an AppState or its ``snapshot``); "" if no run has
+    finished."""
     r = state.result
     if r is None:
         return ""
