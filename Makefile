@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 PORT ?= 5006
 
-.PHONY: serve test test-unit test-browser venv bench docs clean
+.PHONY: serve test test-unit test-browser venv bench docs clean mutation
 
 $(BIN)/.installed: requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ serve: venv
 test: venv
 	$(BIN)/python -m pytest -m "not browser" -q -n 2
 	$(BIN)/python -m pytest -m browser -q -p no:randomly
+
+# Mutation score of the physics modules (about an hour per module group; docs/testing.md).
+mutation: venv
+	$(BIN)/python benchmarks/mutation.py
 
 bench: venv
 	$(BIN)/python benchmarks/bench_solver.py

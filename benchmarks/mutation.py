@@ -1,15 +1,14 @@
 """Mutation score of the physics modules with mutmut (config: setup.cfg [mutmut]).
 
-Copies the working tree to a scratch folder (so that mutmut's ``mutants/`` never lands in the
-repository), runs ``nice mutmut run`` there on the modules asked for, and writes the counts per
-module, the run time and the surviving mutants (with their diffs) between the markers of the
-"Mutation score" section of docs/testing.md.  A module or test file named in setup.cfg that does
-not exist (yet) is left out of the run.
+Copies the committed tree (``git archive HEAD``) to a scratch folder for the modules asked for (so that mutmut's ``mutants/`` never lands in the repository and other uncommitted work
+does not leak in), runs ``nice mutmut run`` there, and writes the counts per module, the run times
+and the surviving mutants (with their diffs) between the markers of the "Mutation score" section of
+docs/testing.md.  A module or test file named in setup.cfg that does not exist (yet) is left out.
 
-    python benchmarks/mutation.py                            # every module in setup.cfg
-    python benchmarks/mutation.py wispsim/equations.py       # just these
-    python benchmarks/mutation.py --resume                   # re-use the scratch folder's results
-    python benchmarks/mutation.py --report                   # only rewrite the docs from it
+    python benchmarks/mutation.py                            # every module in setup.cfg, one run
+    python benchmarks/mutation.py wispsim/equations.py ...   # these modules, one run (one folder)
+    python benchmarks/mutation.py --resume wispsim/motion.py # go on with that folder's unchecked mutants
+    python benchmarks/mutation.py --report                   # only rewrite the docs from all folders
 """
 
 from __future__ import annotations
@@ -37,30 +36,34 @@ def _lines(cfg, key):
     return [v for v in cfg.get("mutmut", key, fallback="").splitlines() if v.strip()]
 
 
-def prepare(work: Path, modules: list[str]) -> list[str]:
-    """Fresh copy of the tree (tracked and untracked, not ignored files) with a setup.cfg reduced
-    to the modules and test files that exist."""
+def prepare(work: Path, modules: list[str], deselect: list[str]) -> None:
+    """Fresh copy of the committed tree with a setup.cfg reduced to the modules and to the test
+    files that exist."""
     if work.exists():
         shutil.rmtree(work)
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, check=True,
-                           capture_output=True, text=True).stdout.splitlines()
-    for f in files:
-        src = ROOT / f
-        if src.is_file():
-            dst = work / f
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dst)
+    work.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", "HEAD"], cwd=ROOT, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(work)], input=archive, check=True)
     cfg = configparser.ConfigParser()
-    cfg.read(ROOT / "setup.cfg")
-    wanted = modules or _lines(cfg, "only_mutate")
-    present = [m for m in wanted if (ROOT / m).is_file()]
+    cfg.read(work / "setup.cfg")
     selection = [a for a in _lines(cfg, "pytest_add_cli_args_test_selection")
-                 if not a.startswith("tests/") or (ROOT / a).exists()]
-    cfg.set("mutmut", "only_mutate", "\n" + "\n".join(present))
+                 if not a.startswith("tests/") or (work / a).exists()]
+    for node in deselect:
+        selection += ["--deselect", node]
+    cfg.set("mutmut", "only_mutate", "\n" + "\n".join(modules))
     cfg.set("mutmut", "pytest_add_cli_args_test_selection", "\n" + "\n".join(selection))
     with open(work / "setup.cfg", "w") as fh:
         cfg.write(fh)
-    return present
+
+
+def modules_in_config() -> list[str]:
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    return [m for m in _lines(cfg, "only_mutate") if (ROOT / m).is_file()]
+
+
+def folder(root: Path, modules: list[str]) -> Path:
+    return root / "+".join(m.replace("wispsim/", "").replace("/", "_").removesuffix(".py") for m in modules)
 
 
 def run(work: Path, children: int) -> float:
@@ -70,7 +73,9 @@ def run(work: Path, children: int) -> float:
     start = time.perf_counter()
     subprocess.run(["nice", "-n", "10", str(mutmut), "run", "--max-children", str(children)], cwd=work, env=env,
                    check=False)
-    return time.perf_counter() - start
+    seconds = time.perf_counter() - start
+    (work / "mutation-seconds.txt").write_text(f"{seconds:.0f}\n")
+    return seconds
 
 
 def collect(work: Path) -> dict[str, dict]:
@@ -93,23 +98,30 @@ def diff_of(work: Path, name: str) -> str:
     return " / ".join(ln.strip() for ln in changed)[:200]
 
 
-def report(work: Path, seconds: float | None) -> str:
-    res = collect(work)
-    rows = ["| module | mutants | killed | survived | no tests | timeout | other |", "|---|---|---|---|---|---|---|"]
+def report(root: Path) -> str:
+    res, seconds = {}, {}
+    for work in sorted(p for p in root.iterdir() if (p / "mutants").is_dir()):
+        for module, r in collect(work).items():
+            res[module] = (work, r)
+            t = work / "mutation-seconds.txt"
+            seconds[module] = float(t.read_text()) if t.exists() else None
+    rows = ["| module | mutants | killed | survived | no tests | timeout | not checked / other | run time |",
+            "|---|---|---|---|---|---|---|---|"]
     total = Counter()
-    for module, r in res.items():
+    for module, (_, r) in res.items():
         c = r["counts"]
         other = sum(c.values()) - c["killed"] - c["survived"] - c["no tests"] - c["timeout"]
+        took = f"{seconds[module] / 60:.0f} min" if seconds[module] else "unfinished"
         rows.append(f"| {module} | {sum(c.values())} | {c['killed']} | {c['survived']} | {c['no tests']} | "
-                    f"{c['timeout']} | {other} |")
+                    f"{c['timeout']} | {other} | {took} |")
         total += c
     other = sum(total.values()) - total["killed"] - total["survived"] - total["no tests"] - total["timeout"]
     rows.append(f"| **all** | {sum(total.values())} | {total['killed']} | {total['survived']} | "
-                f"{total['no tests']} | {total['timeout']} | {other} |")
-    lines = ["Generated by `benchmarks/mutation.py` (mutmut " + _mutmut_version() + ")" +
-             (f"; this run took {seconds / 60:.0f} min on the shared 2-core machine." if seconds else "."), "",
-             *rows, "", "Surviving mutants (and mutants no selected test reaches):", ""]
-    for module, r in res.items():
+                f"{total['no tests']} | {total['timeout']} | {other} | |")
+    lines = [f"Generated by `benchmarks/mutation.py` (mutmut {_mutmut_version()}, one mutant at a time under "
+             "`nice` on the shared 2-core machine).", "", *rows, "",
+             "Surviving mutants, and mutants that no selected test reaches:", ""]
+    for module, (work, r) in res.items():
         for name in r["survivors"]:
             lines.append(f"- `{name}`: `{diff_of(work, name)}`")
     return "\n".join(lines)
@@ -132,15 +144,18 @@ def main(argv=None):
     ap.add_argument("modules", nargs="*", help="modules to mutate (default: only_mutate in setup.cfg)")
     ap.add_argument("--workdir", default="/tmp/wispsim-mutation", type=Path)
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutant runs (default 1: a shared machine)")
-    ap.add_argument("--resume", action="store_true", help="keep the scratch folder and its results")
-    ap.add_argument("--report", action="store_true", help="only rewrite docs/testing.md from the scratch folder")
+    ap.add_argument("--deselect", action="append", default=[], help="a test node id to leave out (repeatable)")
+    ap.add_argument("--resume", action="store_true", help="keep the modules' scratch folders and their results")
+    ap.add_argument("--report", action="store_true", help="only rewrite docs/testing.md from the scratch folders")
     args = ap.parse_args(argv)
-    seconds = None
     if not args.report:
+        modules = args.modules or modules_in_config()
+        work = folder(args.workdir, modules)
         if not args.resume:
-            print("mutating:", ", ".join(prepare(args.workdir, args.modules)))
-        seconds = run(args.workdir, args.max_children)
-    block = report(args.workdir, seconds)
+            prepare(work, modules, args.deselect)
+        print(f"mutating {', '.join(modules)} in {work}", flush=True)
+        run(work, args.max_children)
+    block = report(args.workdir)
     write_doc(block)
     print(block)
 
