@@ -95,6 +95,7 @@ def build_spec(base: Scenario, x: tuple[str, float, float, int], y: tuple[str, f
 
 VALUE_COLUMNS = ("ratio", "deflection", "moment", "hatch", "status", "error")
 COLUMNS = ("row", "x", "y", "left", "right", "bottom", "top") + VALUE_COLUMNS
+TEXT_COLUMNS = ("hatch", "status", "error")
 
 
 def cell_values(rec: dict | None) -> dict:
@@ -108,26 +109,25 @@ def cell_values(rec: dict | None) -> dict:
             "error": "" if rec is None else (rec.get("error") or "")}
 
 
-def cell_table(spec, records: dict[int, dict]) -> dict[str, list]:
+def cell_table(spec, records: dict[int, dict]) -> dict:
     """Column data for the heat maps: one entry per grid cell of ``spec``, entry i = row i (x axis =
-    first axis).
+    first axis). Numeric columns are numpy arrays: Bokeh sends those as binary buffers, ~10x faster
+    to serialize than lists (benchmarks/bench_sweep_view.py).
 
     Cells not finished yet, or whose scenario failed, have NaN values (drawn grey). ``left/right/
     bottom/top`` are cell edges half-way between grid values.
     """
-    fx, fy = spec.fields
-    gx, gy = spec.grid
-    ex, ey = _edges(gx), _edges(gy)
-    ix, iy = {v: i for i, v in enumerate(gx)}, {v: j for j, v in enumerate(gy)}
-    out: dict[str, list] = {k: [] for k in COLUMNS}
-    for row in range(spec.n_rows):
-        ov = spec.overrides(row)
-        i, j = ix[ov[fx]], iy[ov[fy]]
-        for k, v in (("row", row), ("x", float(ov[fx])), ("y", float(ov[fy])), ("left", ex[i]),
-                     ("right", ex[i + 1]), ("bottom", ey[j]), ("top", ey[j + 1])):
-            out[k].append(v)
-        for k, v in cell_values(records.get(row)).items():
-            out[k].append(v)
+    gx, gy = (np.asarray(g, float) for g in spec.grid)
+    ex, ey = np.asarray(_edges(gx)), np.asarray(_edges(gy))
+    rows = np.arange(spec.n_rows)
+    i, j = np.divmod(rows, len(gy))  # grid rows: the first axis outermost (SweepSpec.overrides)
+    n = spec.n_rows
+    out = {"row": rows, "x": gx[i], "y": gy[j], "left": ex[i], "right": ex[i + 1], "bottom": ey[j],
+           "top": ey[j + 1], "ratio": np.full(n, np.nan), "deflection": np.full(n, np.nan),
+           "moment": np.full(n, np.nan), "hatch": [" "] * n, "status": ["pending"] * n, "error": [""] * n}
+    for row, rec in records.items():
+        for k, v in cell_values(rec).items():
+            out[k][row] = v
     return out
 
 

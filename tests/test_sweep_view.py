@@ -194,4 +194,5 @@ def test_live_updates_are_patches_that_end_equal_to_the_full_table(monkeypatch):
     monkeypatch.setattr(sweep_run, "run_chunk", chunk_then_refresh)
     spec = view.run_blocking()
     assert patches and all(len(p["ratio"]) < spec.n_rows for p in patches)
-    assert view.source.data == sweep_view.cell_table(spec, view.records)
+    full = sweep_view.cell_table(spec, view.records)
+    assert {k: list(v) for k, v in view.source.data.items()} == {k: list(v) for k, v in full.items()}
