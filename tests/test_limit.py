@@ -15,6 +15,7 @@ from wispsim.cli import main
 from wispsim.limit import limit, parse_requirement
 from wispsim.result import Result
 from wispsim.scenario import ScenarioError
+from wispsim.sweep import build_scenario
 
 REQ = ["peak_root_moment_Nm<=135", "linear_valid"]
 
@@ -159,3 +160,13 @@ def test_limit_on_a_dask_cluster_equals_in_process():
     a, b = here.to_dict(), there.to_dict()
     a["summary"].pop("compute_time_s"), b["summary"].pop("compute_time_s")
     assert a == b and here.status == "limit"
+
+
+def test_spin_rate_limit_of_the_continuous_beam_is_bracketed_by_direct_runs():
+    sc = wispsim.preset("fig1").with_overrides({"model": "continuum", "deployment.hold_s": 100.0})
+    res = limit(sc, "spin.rate_deg_s", (1.0, 8.0), ["root_moment_ratio<=0.5"], scan=8)
+    assert res.status == "limit" and res.safe_end == "low" and res.summary["model"] == "continuum"
+    assert res.first_unsafe - res.last_safe <= 0.005 * 7 * (1 + 1e-12)
+    run = lambda r: wispsim.simulate(build_scenario(sc.to_dict(), {"spin.rate_deg_s": r})).summary  # noqa: E731
+    assert run(res.last_safe)["root_moment_ratio"] <= 0.5 < run(res.first_unsafe)["root_moment_ratio"]
+    assert all(run(r)["root_moment_ratio"] <= 0.5 for r in np.linspace(1.0, res.last_safe, 4))

@@ -129,11 +129,22 @@ class LimitResult:
     message: str = ""
 
     def to_dict(self) -> dict:
-        return {"status": self.status, "field": self.field, "between": list(self.between),
+        """The answer as JSON-able data (non-finite numbers as None)."""
+        return _jsonable({"status": self.status, "field": self.field, "between": list(self.between),
                 "requirements": self.requirements, "safe_end": self.safe_end, "limit": self.limit,
                 "last_safe": self.last_safe, "first_unsafe": self.first_unsafe, "failed": self.failed,
                 "summary": self.summary, "worst": self.worst, "scan": self.scan, "tolerance": self.tolerance,
-                "runs": self.runs, "safe_seen": self.safe_seen, "message": self.message}
+                "runs": self.runs, "safe_seen": self.safe_seen, "message": self.message})
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def _plain(x):
@@ -223,6 +234,7 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
         run(grid)
         ok = {v: not failures(reqs, seen[v]) for v in grid}
         lo_ok, hi_ok = ok[grid[0]], ok[grid[-1]]
+        requested = safe_end
         if safe_end == "auto":
             safe_end = "high" if (hi_ok and not lo_ok) else "low"
         walk = grid if safe_end == "low" else grid[::-1]
@@ -244,7 +256,7 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
             inside = [v for v in grid[1:-1] if ok[v]]
             msg = ("no safe value in range" if not inside else
                    f"neither end is safe ({len(inside)} scanned values inside are: narrow the range)")
-            if safe_end != "auto" and ok[walk[-1]]:
+            if requested != "auto" and ok[walk[-1]]:
                 msg = f"the {safe_end} end is not safe (the other end is: try safe_end='{'high' if safe_end == 'low' else 'low'}')"
             return LimitResult(status="none_safe", safe_end=safe_end, limit=None, last_safe=None, first_unsafe=walk[0],
                                failed=failures(reqs, seen[walk[0]]), summary=None, runs=len(seen),
