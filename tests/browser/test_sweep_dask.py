@@ -47,7 +47,7 @@ def dask_server(tmp_path_factory):
             stop_server(proc)
 
 
-def test_the_sweep_tab_runs_on_dask_says_so_and_draws_the_heat_map(page, dask_server):
+def test_the_sweep_tab_runs_on_dask_says_so_and_draws_the_heat_map(page, dask_server, artifacts):
     cluster = dask_server["cluster"]
     app = AppPage(page, dask_server["url"]).open()
     before = sum(cluster.executed().values())
@@ -58,6 +58,7 @@ def test_the_sweep_tab_runs_on_dask_says_so_and_draws_the_heat_map(page, dask_se
     page.get_by_text("64 / 64 scenarios in").first.wait_for(timeout=TIMEOUT_MS)
     status = page.get_by_text("64 / 64 scenarios in").first.inner_text()
     assert f"on Dask at {cluster.address}" in status
+    (artifacts / "sweep-dask.txt").write_text(status + "\n")  # the throughput seen from the page
     executed = sum(cluster.executed().values()) - before
     assert executed == math.ceil(64 / min(sweep_view.DASK_CHUNK, math.ceil(64 / 4)))  # on the worker
     # the cells in the browser are the in-process sweep's numbers (fig1, the tab's default grid)
