@@ -19,6 +19,7 @@ import numpy as np
 import wispsim
 from wispsim.modal import build_tables
 from wispsim.inputs import ScenarioInputs
+from wispsim.models import beam, chain
 from wispsim.models.chain import Prepared, reference
 
 
@@ -39,6 +40,38 @@ def deviation(a, b):
         if peak > 0:
             worst = max(worst, np.abs(x - y).max() / peak)
     return worst
+
+
+FRONTIER_LINKS = (5.0, 2.0, 1.0, 0.5, 0.25)
+FRONTIER_MODES = (2, 4, 6, 8, 12)
+
+
+def converged_fig1():
+    """The beam's own converged Fig. 1 peaks: 16 modes, 1 rad of the fastest mode per step (the
+    chain's L -> 0 limit agrees within 0.2 %, tests/test_beam.py)."""
+    prep = beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({"model": "continuum", "chain.modes": 16})))
+    prep.max_phase = 1.0
+    (_, r), = beam.fast_windows(prep, None)
+    return r.summary["peak_tip_y_m"], r.summary["peak_root_moment_Nm"]
+
+
+def frontier(quick: bool) -> list[dict]:
+    """Accuracy against time on Fig. 1, in one run: the chain at L = 5 .. 0.25 m and the continuous
+    beam at nu = 2 .. 12 (each model alone, warm: the chain's tables built, best of N)."""
+    y_conv, m_conv = converged_fig1()
+    fig1 = wispsim.preset("fig1")
+    rows = []
+    cases = [("chain", f"L = {L:g} m", chain, fig1.with_overrides({"chain.link_length_m": L})) for L in FRONTIER_LINKS]
+    cases += [("continuum", f"nu = {nu}", beam, fig1.with_overrides({"model": "continuum", "chain.modes": nu}))
+              for nu in FRONTIER_MODES]
+    for model, label, module, sc in cases:
+        module.simulate(ScenarioInputs(sc))
+        t, r = best_of(lambda: module.simulate(ScenarioInputs(sc)), 3 if quick else 15)
+        s = r.summary
+        rows.append({"model": model, "setting": label, "ms": t * 1e3, "peak_y1_m": s["peak_tip_y_m"],
+                     "peak_M_Nm": s["peak_root_moment_Nm"], "error_y1": s["peak_tip_y_m"] / y_conv - 1,
+                     "error_M": s["peak_root_moment_Nm"] / m_conv - 1})
+    return rows, (y_conv, m_conv)
 
 
 def fresh_process_first_call(scenario_name: str, cache_dir: str) -> float:
@@ -82,6 +115,7 @@ def main():
     ei, ej = fig1.bending_stiffness
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
+    report["frontier"], report["frontier_converged"] = frontier(args.quick)
 
     f = report["fig1"]
     print("Fig. 1 (extrusion 15->150 m, 1387 s + 600 s hold, L = 5 m, nu = 4, 1 s output)")
@@ -97,6 +131,11 @@ def main():
                  f"{e['fast_max_deviation']:.1e}") if "reference_s" in e else ""
         print(f"  {key:<12} n* = {e['n_star']:3d}     fast {e['fast_ms']:8.1f} ms{extra}")
     print(f"  modal tables n* = 299, nu = 8  {report['tables_n299_nu8_s']:.3f} s")
+    print("Accuracy vs time on Fig. 1 (each model alone, warm); error of the peaks against the converged beam "
+          f"(y1 = {report['frontier_converged'][0]:.5f} m, M = {report['frontier_converged'][1]:.4f} N m)")
+    for row in report["frontier"]:
+        print(f"  {row['model']:<9} {row['setting']:<10} {row['ms']:8.2f} ms   y1 {100 * row['error_y1']:+7.3f} %   "
+              f"M {100 * row['error_M']:+7.3f} %")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(report, fh, indent=2)
@@ -138,7 +177,27 @@ def write_docs(report):
               "length; modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
               "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "
               "[dashboard-latency.md](dashboard-latency.md), from `benchmarks/bench_dashboard.py`."]
+    lines += frontier_section(report)
     Path(__file__).resolve().parent.parent.joinpath("docs", "performance.md").write_text("\n".join(lines) + "\n")
+
+
+def frontier_section(report) -> list[str]:
+    rows = report["frontier"]
+    by = {(r["model"], r["setting"]): r for r in rows}
+    beam4, chain5, chain025 = by[("continuum", "nu = 4")], by[("chain", "L = 5 m")], by[("chain", "L = 0.25 m")]
+    y_conv, m_conv = report["frontier_converged"]
+    out = ["", "## Accuracy against time: the chain and the continuous beam (Fig. 1)", "",
+           "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`), warm, best of N, in one run. Error of "
+           f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
+           f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
+           "A chain run through `wispsim.simulate` also runs the beam once for its `discretization_error`.", "",
+           "| model | setting | time (ms) | peak y1 error | peak M error |", "|---|---|---|---|---|"]
+    out += [f"| {r['model']} | {r['setting']} | {r['ms']:.2f} | {100 * r['error_y1']:+.3f} % | {100 * r['error_M']:+.3f} % |"
+            for r in rows]
+    out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms; the chain at L = 5 m takes "
+            f"{chain5['ms'] / beam4['ms']:.1f}x as long (errors {100 * chain5['error_y1']:+.1f} % / "
+            f"{100 * chain5['error_M']:+.1f} %), at L = 0.25 m (about 1 % in M) {chain025['ms'] / beam4['ms']:.0f}x."]
+    return out
 
 
 if __name__ == "__main__":

@@ -96,11 +96,13 @@ class Prepared:
 
     def step_nodes(self) -> np.ndarray:
         """Output times, input breakpoints, and subdivisions by the step rule above (the fastest mode's
-        frequency Omega_hat / l^2 taken at the shorter end of each interval's length range)."""
+        frequency Omega_hat / l^2 taken at the shorter end of each interval's length range; the phase
+        rule only while the length changes)."""
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
         ends = self.base.length(nodes)[0]
         shortest = np.minimum(ends[:-1], ends[1:])
-        return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, self.max_phase * shortest**2 / self.omega_hat))
+        by_phase = np.where(nodes[:-1] < self.plan.t_end, self.max_phase * shortest**2 / self.omega_hat, np.inf)
+        return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, by_phase))
 
     def rows(self, functions) -> np.ndarray:
         """The rows [-K, -D, f] of Eq. B5 over the active coordinates at evaluated time functions,
