@@ -21,6 +21,8 @@ from truths import continuum  # noqa: E402
 from wispsim.chain import stiffness_matrix  # noqa: E402
 from wispsim.modal import plane_modes  # noqa: E402
 from wispsim import spinning_frequencies  # noqa: E402
+from wispsim.inputs import ScenarioInputs  # noqa: E402
+from wispsim.models import beam, chain  # noqa: E402
 
 RHO, EI = 0.3644, continuum.wisp_EI()
 BETA_L = np.array([1.87510407, 4.69409113, 7.85475744])
@@ -154,6 +156,70 @@ def findings_section():
     return "\n".join(lines)
 
 
+def _peaks(r):
+    s = r.summary
+    return np.array([s["peak_tip_x_m"], s["peak_tip_y_m"], s["peak_root_moment_Nm"]])
+
+
+def models_section():
+    """Preset x {chain L = 5, 1, 0.5 m; beam nu = 4, 8}: peaks and compute times (each model alone)."""
+    rows = []
+    for name in ("fig1", "fig2", "fig4", "fig5", "fig6"):
+        base = wispsim.preset(name)
+        cases = [(f"chain L = {L:g} m", chain, base.with_overrides({"chain.link_length_m": L})) for L in (5.0, 1.0, 0.5)]
+        cases += [(f"beam nu = {nu}", beam, base.with_overrides({"model": "continuum", "chain.modes": nu})) for nu in (4, 8)]
+        for label, module, sc in cases:
+            module.simulate(ScenarioInputs(sc))  # warm (chain tables built)
+            start = time.perf_counter()
+            p = _peaks(module.simulate(ScenarioInputs(sc)))
+            elapsed = time.perf_counter() - start
+            rows.append([name, label, f"{p[0]:.4f}", f"{p[1]:.4f}", f"{p[2]:.3f}", f"{elapsed * 1e3:.1f}"])
+    return table(["case", "model", "peak abs x1 (m)", "peak abs y1 (m)", "peak M (N m)", "time (ms, warm)"], rows)
+
+
+def chain_limit_section():
+    """The beam (nu = 4) against the chain's L -> 0 limit: Richardson on O(L) from L = 0.5, 0.25 m,
+    uncertainty = difference to the same extrapolation from L = 1, 0.5 m (as tests/test_beam.py)."""
+    rows = []
+    for name in ("fig1", "fig2", "fig5", "fig6"):
+        for zeta in (0.05, 0.01):
+            sc = wispsim.preset(name).with_overrides({"chain.damping_ratio": zeta})
+            p = {L: _peaks(chain.simulate(ScenarioInputs(sc.with_overrides({"chain.link_length_m": L}))))
+                 for L in (1.0, 0.5, 0.25)}
+            limit = 2 * p[0.25] - p[0.5]
+            unc = np.abs(2 * p[0.5] - p[1.0] - limit)
+            b = _peaks(beam.simulate(ScenarioInputs(sc.with_overrides({"model": "continuum"}))))
+            cells = []
+            for i in range(3):
+                if limit[i] < 1e-6 * limit.max():
+                    cells.append("~0")
+                else:
+                    cells.append(f"{b[i]:.4g} vs {limit[i]:.4g} +- {unc[i]:.2g} ({100 * (b[i] / limit[i] - 1):+.2f} %)")
+            rows.append([name, f"{zeta:g}"] + cells)
+    return table(["case", "zeta", "abs x1: beam vs chain limit (m)", "abs y1 (m)", "M (N m)"], rows)
+
+
+def beam_convergence_section():
+    """Peaks of the beam against nu, and the root moment two ways: from the inertia loads (the model,
+    Eq. B9) and from the modal sum EI v''(0) plus the damping moment (Eq. B10)."""
+    rows = []
+    for name in ("fig1", "fig5"):
+        runs = {nu: wispsim.simulate(wispsim.preset(name).with_overrides({"model": "continuum", "chain.modes": nu}))
+                for nu in (2, 4, 6, 8, 12, 16)}
+        best = runs[16]
+        ref_m = best.root_moment.max()
+        for nu in (2, 4, 6, 8, 12):
+            r = runs[nu]
+            m1, m2 = beam.elastic_moment(r)
+            modal = np.hypot(m1, m2).max()
+            p, pb = _peaks(r), _peaks(best)
+            dev = [f"{100 * (a / c - 1):+.3f} %" if c > 1e-9 else "-" for a, c in zip(p, pb)]
+            rows.append([name, str(nu), f"{p[0]:.5f} ({dev[0]})", f"{p[1]:.5f} ({dev[1]})",
+                         f"{p[2]:.4f} ({dev[2]})", f"{modal:.4f} ({100 * (modal / ref_m - 1):+.2f} %)"])
+    return table(["case", "nu", "peak abs x1 (m) (vs nu = 16)", "peak abs y1 (m)", "peak M, inertia loads (N m)",
+                  "peak M, modal sum EI v''(0) (N m)"], rows)
+
+
 def reference_section():
     rows = []
     for name in ("fig1", "fig2", "fig4", "fig5", "fig6"):
@@ -213,7 +279,25 @@ def main():
         "",
         "## The paper's findings",
         findings_section(),
+        "",
+        "## The continuous beam (model continuum) and the chain",
+        "The beam itself (docs/model.md, 'The continuous beam'); the chain converges to it as L -> 0. Each model "
+        "alone (a chain run through `wispsim.simulate` also runs the beam for its `discretization_error`); times on "
+        "a shared machine, warm.",
+        models_section(),
+        "",
+        "### Against the chain's own limit L -> 0",
+        "Chain at L = 1, 0.5, 0.25 m extrapolated linearly in L (its error is O(L), docs/model.md) from the two "
+        "finest; the +- is the difference to the extrapolation from L = 1, 0.5 m (large where the chain's peak sits "
+        "on a switch jump). The bar in `tests/test_beam.py`: 1 %, or the limit's uncertainty where larger.",
+        chain_limit_section(),
+        "",
+        "### Convergence in the number of modes nu",
+        "The root moment from the inertia loads along the beam converges much faster than the modal sum of the "
+        "curvature at the clamp (which includes the modal damping's moment so both estimate the same quantity).",
+        beam_convergence_section(),
     ]
+
     if args.with_reference:
         parts += ["", "## Fast path vs reference path (DOP853, rtol 1e-10)", reference_section()]
     Path(args.out).write_text("\n".join(parts) + "\n")
