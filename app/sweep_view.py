@@ -38,18 +38,20 @@ from wispsim import Scenario, ScenarioError
 
 sw = importlib.import_module("wispsim.sweep")  # the package (``wispsim.sweep`` may also name the function)
 
-# Caps on cells per sweep (benchmarks/bench_sweep_view.py measures both reasons). In-process the
-# scenarios share the server's one core with every session (~15-25 ms each for Fig. 1 size: 2 500
-# cells hold it for about a minute). On Dask the server only draws: the limit is the heat map, whose
-# first push of a 100 x 100 table is ~1.4 MB and ~0.1 s of the event loop (40 000 cells: ~0.5 s, a
-# stall for every session); later updates are patches of the new cells only.
+# Caps on cells per sweep (docs/dashboard-sweeps.md, from benchmarks/bench_sweep_view.py). In-process
+# the scenarios share the server's one core with every session (~10-25 ms of CPU each at Fig. 1 size:
+# 2 500 cells hold it for half a minute). On Dask the server only draws: the limit is the heat map on
+# the event loop, a 100 x 100 table's first push (~1 MB, 0.1-0.25 s) and each poll while cells arrive
+# (~30-45 ms); at 40 000 cells those are ~0.5 s and ~0.15 s, a loop busy most of the time.
 MAX_ROWS = 2_500
 MAX_ROWS_DASK = 10_000
 MAX_COUNT, MAX_COUNT_DASK = 50, 100  # grid points per axis
 DASK_CHUNK = 25  # scenarios per Dask task at most: cells arrive, and Stop acts, every ~0.5 s of a worker
 POLL_S = 0.25
 
-# label -> (field, default lo, default hi, unit)
+# label -> (field, default lo, default hi, unit). Fig. 1's default 8 x 8 grid (100..1500 s x 0.25..3
+# deg/s) spans M / allowable 0.02..3.2, so the allowable boundary is on it (600..1500 s x 0.25..2
+# deg/s peaked at 0.36 and never showed it).
 AXES: dict[str, tuple[str, float, float, str]] = {
     "Deployment duration": ("deployment.duration_s", 100.0, 2000.0, "s"),
     "Spin rate |ω|": ("spin.rate_deg_s", 0.25, 3.0, "deg/s"),
@@ -95,7 +97,6 @@ def build_spec(base: Scenario, x: tuple[str, float, float, int], y: tuple[str, f
 
 VALUE_COLUMNS = ("ratio", "deflection", "moment", "hatch", "status", "error")
 COLUMNS = ("row", "x", "y", "left", "right", "bottom", "top") + VALUE_COLUMNS
-TEXT_COLUMNS = ("hatch", "status", "error")
 
 
 def cell_values(rec: dict | None) -> dict:
