@@ -510,6 +510,9 @@ def image(tmp_path_factory):
     if archive.returncode:
         pytest.skip(f"not a git checkout, nothing committed to build: {archive.stderr.decode()[:200]}")
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive.stdout, check=True, timeout=60)
+    given = os.environ.get("WISPSIM_DOCKER_IMAGE")  # test an image built elsewhere (e.g. a release) instead
+    if given:
+        return {"tag": given, "src": src}
     args = ["build", "-q", "-t", TAG] + (["--build-arg", f"PYTHON_IMAGE={BASE_IMAGE}"] if BASE_IMAGE else [])
     with open("/tmp/wispsim-docker-build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
