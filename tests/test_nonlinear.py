@@ -23,6 +23,8 @@ import pytest
 
 import wispsim
 from wispsim.deployment import plan
+from wispsim.inputs import ScenarioInputs
+from wispsim.models import chain as linear_chain
 from wispsim.models.nonlinear import Model, Stage, modal_eigensystem, simulate_nonlinear, switch_state
 from wispsim.scenario import Scenario
 
@@ -56,6 +58,12 @@ def all_modes(sc: Scenario) -> Scenario:
     d = sc.to_dict()
     d["chain"]["modes"] = 2 * plan(d["deployment"], d["chain"]["link_length_m"]).n_max
     return Scenario(d)
+
+
+def linear_all_modes(sc: Scenario, method: str = "fast"):
+    """The linear chain model itself on ``all_modes(sc)`` (wispsim.simulate would re-validate the
+    scenario for the continuous beam's peaks, and the validator caps chain.modes)."""
+    return linear_chain.simulate(ScenarioInputs(all_modes(sc)), method)
 
 
 def peak_rel(a, b):
@@ -242,10 +250,10 @@ def fig4_l10():
 
 def test_spinup_agrees_with_linear_all_modes(fig4_l10):
     nl = wispsim.simulate(fig4_l10.with_overrides({"model": "nonlinear"}))
-    lin = wispsim.simulate(all_modes(fig4_l10))
-    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
-        assert peak_rel(a, b) < 1e-4
-        assert series_rel(a, b) < 1e-3
+    lin = linear_all_modes(fig4_l10)
+    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):  # measured: the nonlinear
+        assert peak_rel(a, b) < 5e-5  # effect, 1.3e-5 (tip), 5.5e-6 (M)
+        assert series_rel(a, b) < 5e-5  # 1.5e-5, 7.6e-6
 
 
 def test_linear_difference_shrinks_quadratically_with_spin(fig4_l10):
@@ -254,11 +262,11 @@ def test_linear_difference_shrinks_quadratically_with_spin(fig4_l10):
     for s in (4.0, 2.0, 1.0):
         sc = fig4_l10.with_overrides({"spin.omega_rad_s": [s * w, 0.0, 0.0]})
         nl = simulate_nonlinear(sc, tol=1e-6)
-        lin = wispsim.simulate(all_modes(sc))
+        lin = linear_all_modes(sc)
         diffs.append(series_rel(nl.tip_y, lin.tip_y))
     ratios = np.array(diffs[:-1]) / np.array(diffs[1:])
-    assert diffs[0] < 1e-2
-    assert np.all((ratios > 3.3) & (ratios < 4.8)), (diffs, ratios)
+    assert diffs[0] < 1e-3  # measured 2.3e-4
+    assert np.all((ratios > 3.8) & (ratios < 4.2)), (diffs, ratios)  # measured 3.988, 3.997
 
 
 @pytest.mark.parametrize("operation", ["extrude", "retract"])
@@ -268,11 +276,11 @@ def test_short_deployment_agrees_with_linear_all_modes(operation):
     key = "deployment.final_length_m" if operation == "extrude" else "deployment.initial_length_m"
     sc = base.with_overrides({key: 50.0, "deployment.hold_s": 100.0})
     nl = simulate_nonlinear(sc)
-    lin = wispsim.simulate(all_modes(sc))
+    lin = linear_all_modes(sc)
     assert len(nl.switch_times) == 6
-    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
-        assert peak_rel(a, b) < 1e-3
-        assert series_rel(a, b) < 1e-2
+    for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):  # measured at most
+        assert peak_rel(a, b) < 5e-5  # 1.3e-5 (retraction, M)
+        assert series_rel(a, b) < 6e-5  # 1.8e-5 (retraction, M)
 
 
 def test_linearised_mode_is_the_linear_model(fig4_l10):
@@ -281,9 +289,9 @@ def test_linearised_mode_is_the_linear_model(fig4_l10):
     sc = fig4_l10.with_overrides({"deployment.hold_s": 300.0})
     m = Model(sc, linearised=True, tol=1e-7)
     mine = m.outputs(*m.integrate())
-    ref = wispsim.simulate(all_modes(sc), method="reference")
-    assert series_rel(mine.tip_y, ref.tip_y) < 1e-7
-    assert series_rel(mine.root_moment, ref.root_moment) < 1e-6
+    ref = linear_all_modes(sc, method="reference")
+    assert series_rel(mine.tip_y, ref.tip_y) < 5e-10  # measured 1.1e-10
+    assert series_rel(mine.root_moment, ref.root_moment) < 2e-9  # measured 5.6e-10
 
 
 @pytest.mark.slow
@@ -293,7 +301,7 @@ def test_paper_cases_agree_with_linear_all_modes(name):
     2n modes per stage: peaks within 1e-4 (the nonlinear effect is ~1e-5 here)."""
     sc = wispsim.preset(name)
     nl = simulate_nonlinear(sc)
-    lin = wispsim.simulate(all_modes(sc))
+    lin = linear_all_modes(sc)
     for a, b in ((nl.tip_y, lin.tip_y), (nl.root_moment, lin.root_moment)):
         assert peak_rel(a, b) < 1e-4
         assert series_rel(a, b) < 1e-2
