@@ -1,9 +1,16 @@
 """End-to-end dashboard latency in headless Chromium, measured on the page's clock.
 
-    python benchmarks/bench_dashboard.py [--moves 9] [--write-docs]
+    python benchmarks/bench_dashboard.py [--moves 9] [--opens 5] [--open-only] [--write-docs]
 
-Starts `panel serve app` (tests/browser/harness.py, the same harness as the browser tests), opens
-the page and measures, from the user's input event:
+Starts `panel serve app` (tests/browser/harness.py, the same harness as the browser tests) and, for
+reference, `panel serve benchmarks/minimal_app.py` (one slider, one 2,000-point Bokeh line), and
+measures page opens in the same run, alternating the two apps: navigation -> the page drawn (the
+Bokeh document idle; for the dashboard also Fig. 1's summary and the 3D view's boom), on the page's
+clock. Meanwhile a separate process asks each server for `/liveness` every 50 ms: the longest answer
+is how long any other user's request waits while a page opens. A second round of dashboard opens
+runs while two other sessions (bokeh.client) change ω₁ every second.
+
+Then it opens the dashboard once more and measures, from the user's input event:
   * a typed value of ω₁ (Enter) -> the summary shows the new peak, and -> plots and 3D view painted;
   * a slider drag released -> the same two;
   * a preset chosen (every widget changes at once) -> the same two;
@@ -17,34 +24,168 @@ Each new value is checked against ``wispsim.simulate`` for that ω₁ before its
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import socket
 import statistics
+import subprocess
 import sys
 import tempfile
+import threading
 import time
+import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "browser"))
 
-from harness import (CHROMIUM, CHROMIUM_ARGS, PEAK_JS, install_probe, omega1_peak, preset_peak,  # noqa: E402
-                     probe_result, reset_probe, start_server, stop_server, wait_live, watch_summary)
+from harness import (CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, install_probe, omega1_peak,  # noqa: E402
+                     preset_peak, probe_result, reset_probe, start_server, stop_server, wait_live, watch_summary)
 
-def open_page(browser, url, probe=True):
+# true once the page is drawn; records the page-clock time of that first true
+OPENED_JS = "(dashboard) => { if (window.__wsOpened) return true; " + FIND_BY_CLASS_JS + """
+  if (!(window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].is_idle)) return false;
+  if (dashboard) {
+    const peak = findByClass(document, 'ws-peak-M'), canvas = findByClass(document, 'ws-beam3d-canvas');
+    if (!peak || !canvas || !canvas.__boom) return false;
+  }
+  window.__wsOpened = performance.now();
+  return true; }"""
+
+
+def open_page(browser, url, probe=True, dashboard=True):
+    """A new page at ``url``; returns it and navigation -> drawn in seconds (page clock)."""
     page = browser.new_page(viewport={"width": 1366, "height": 768})
     if probe:
         install_probe(page)
-    t0 = time.perf_counter()
     page.goto(url)
-    page.wait_for_function(f"() => ({PEAK_JS})() !== null", timeout=120_000)
+    page.wait_for_function(OPENED_JS, arg=dashboard, timeout=120_000, polling="raf")
+    opened = page.evaluate("() => window.__wsOpened") / 1000
     page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].is_idle !== false",
                            timeout=120_000)
-    opened = time.perf_counter() - t0
     if probe:
         watch_summary(page)
     return page, opened
+
+
+LIVENESS_PROBE = r"""
+import json, sys, time, urllib.request
+url, stop = sys.argv[1], sys.argv[2]
+import os
+out = []
+while not os.path.exists(stop):
+    t0 = time.perf_counter()
+    try:
+        urllib.request.urlopen(url, timeout=30).read()
+        ok = True
+    except OSError:
+        ok = False
+    out.append([time.time(), time.perf_counter() - t0, ok])
+    time.sleep(0.05)
+print(json.dumps(out))
+"""
+
+
+class LivenessProbe:
+    """`/liveness` every 50 ms from its own process (the benchmark's threads do not slow it)."""
+
+    def __init__(self, port, tmp: Path, name: str):
+        self.stop_file = tmp / f"stop-{name}"
+        self.proc = subprocess.Popen([sys.executable, "-c", LIVENESS_PROBE, f"http://127.0.0.1:{port}/liveness",
+                                      str(self.stop_file)], stdout=subprocess.PIPE, text=True)
+        self.windows: list[tuple[float, float]] = []
+
+    def during(self):
+        """Context manager marking a page open: only answers overlapping these windows count."""
+        probe = self
+
+        class _W:
+            def __enter__(self):
+                self.t0 = time.time()
+
+            def __exit__(self, *exc):
+                probe.windows.append((self.t0, time.time()))
+
+        return _W()
+
+    def finish(self) -> dict:
+        self.stop_file.touch()
+        rows = json.loads(self.proc.communicate(timeout=60)[0] or "[]")
+        inside = [d for t, d, ok in rows if any(a - 0.05 <= t + d and t <= b for a, b in self.windows)]
+        return {"max_s": max(inside, default=float("nan")), "n": len(inside),
+                "failed": sum(1 for _, _, ok in rows if not ok),
+                "p95_s": statistics.quantiles(inside, n=20)[-1] if len(inside) >= 20 else float("nan")}
+
+
+def start_minimal_server(port: int, log_path: Path) -> subprocess.Popen:
+    panel = Path(sys.executable).parent / "panel"
+    with open(log_path, "w") as log:
+        return subprocess.Popen(
+            [str(panel), "serve", "benchmarks/minimal_app.py", "--address", "127.0.0.1", "--port", str(port),
+             "--allow-websocket-origin", f"127.0.0.1:{port}", "--liveness"],
+            cwd=ROOT, env={**os.environ, "BOKEH_RESOURCES": "server"}, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True)
+
+
+def _load_test_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("wispsim_load_test", ROOT / "benchmarks" / "load_test.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> dict:
+    """Page opens of the minimal app and the dashboard, alternating; /liveness during them; then
+    dashboard opens while two other sessions update."""
+    probes = {"dashboard": LivenessProbe(port, tmp, "dashboard"), "minimal": LivenessProbe(minimal_port, tmp, "minimal")}
+    times = {"dashboard": [], "minimal": []}
+    try:
+        for name, u in (("minimal", minimal_url), ("dashboard", url)):  # warm-up: browser cache, imports
+            open_page(browser, u, probe=False, dashboard=name == "dashboard")[0].close()
+        for _ in range(opens):
+            for name, u in (("minimal", minimal_url), ("dashboard", url)):
+                with probes[name].during():
+                    page, s = open_page(browser, u, probe=False, dashboard=name == "dashboard")
+                times[name].append(s)
+                page.close()
+    finally:
+        live = {k: p.finish() for k, p in probes.items()}
+    out = {"open_s": times, "liveness": live, "load_during_opens": os.getloadavg()[0]}
+
+    lt = _load_test_module()
+    lt.import_panel_models()
+    lt.import_app_models(ROOT / "app")
+    stats = [lt.SessionStats(i) for i in range(2)]
+    drivers = [lt.SessionDriver(st, url, max_updates=1000, update_timeout=60, think_s=1.0) for st in stats]
+    for d in drivers:
+        d.thread.start()
+    for d in drivers:
+        d.opened.wait(120)
+    busy = LivenessProbe(port, tmp, "busy")
+    busy_times = []
+    try:
+        for d in drivers:
+            d.go(time.monotonic() + 3600)
+        time.sleep(2.0)
+        for _ in range(opens):
+            with busy.during():
+                page, s = open_page(browser, url, probe=False)
+            busy_times.append(s)
+            page.close()
+    finally:
+        out["liveness_busy"] = busy.finish()
+        for d in drivers:
+            d.close()
+        for d in drivers:
+            d.thread.join(30)
+    out["open_busy_s"] = busy_times
+    out["busy_updates"] = [x for st in stats for x in st.latencies]
+    out["busy_errors"] = [e for st in stats for e in st.errors]
+    return out
 
 
 def type_omega1(page, value):
@@ -60,23 +201,36 @@ def type_omega1(page, value):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--moves", type=int, default=9, help="typed values per measurement")
+    ap.add_argument("--opens", type=int, default=5, help="page opens of each app")
+    ap.add_argument("--open-only", action="store_true", help="only the page opens and /liveness")
+    ap.add_argument("--json", type=Path, help="write the report as JSON here")
     ap.add_argument("--write-docs", action="store_true")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    def free_port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    port, minimal_port = free_port(), free_port()
     tmp = Path(tempfile.mkdtemp(prefix="wispsim-bench-"))
     proc = start_server(port, tmp / "panel.log", {"WISPSIM_LIBRARY": str(tmp / "library.sqlite3")})
+    minimal = start_minimal_server(minimal_port, tmp / "minimal.log")
     values = [round(0.3 + 0.25 * i, 2) for i in range(args.moves)]
-    report = {}
+    report = {"load_average_start": os.getloadavg()[0]}
     try:
         wait_live(proc, port, tmp / "panel.log", 120)
+        wait_live(minimal, minimal_port, tmp / "minimal.log", 120)
         url = f"http://127.0.0.1:{port}/app"
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            page, report["page_open_s"] = open_page(browser, url)
+            report.update(measure_opens(browser, url, f"http://127.0.0.1:{minimal_port}/minimal_app", port,
+                                        minimal_port, tmp, args.opens))
+            if args.open_only:
+                browser.close()
+                return finish(report, args)
+            page, _ = open_page(browser, url)
             report["typed"] = [type_omega1(page, v) for v in values]
 
             handle = page.locator(".ws-w-omega1_deg_s .noUi-handle").first
@@ -121,10 +275,42 @@ def main():
             browser.close()
     finally:
         stop_server(proc)
+        stop_server(minimal)
+    return finish(report, args)
+
+
+def finish(report, args):
     report["load_average"] = os.getloadavg()[0]
     print_report(report)
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
     if args.write_docs:
         write_docs(report)
+
+
+def _med(xs, unit="s"):
+    return f"median {statistics.median(xs):.2f} {unit} (min {min(xs):.2f}, max {max(xs):.2f}, n = {len(xs)})"
+
+
+def open_rows(report):
+    d, m = report["open_s"]["dashboard"], report["open_s"]["minimal"]
+    lv, lb = report["liveness"], report["liveness_busy"]
+    ratio = statistics.median(d) / statistics.median(m)
+    return [
+        ("page open, minimal Panel app (one slider, one 2,000-point line): navigation -> drawn", _med(m)),
+        ("page open, dashboard (navigation -> Fig. 1 computed and drawn, 3D view included)", _med(d)),
+        ("dashboard / minimal app, medians", f"{ratio:.2f}×"),
+        ("longest `/liveness` answer while a dashboard page opens",
+         f"{1000 * lv['dashboard']['max_s']:.0f} ms ({lv['dashboard']['n']} requests)"),
+        ("the same while a minimal-app page opens (its own server)",
+         f"{1000 * lv['minimal']['max_s']:.0f} ms ({lv['minimal']['n']} requests)"),
+        ("dashboard page open while two other sessions change ω₁ every second", _med(report["open_busy_s"])),
+        ("longest `/liveness` answer then",
+         f"{1000 * lb['max_s']:.0f} ms ({lb['n']} requests; the other sessions' updates: "
+         + (f"median {1000 * statistics.median(report['busy_updates']):.0f} ms, "
+            f"max {1000 * max(report['busy_updates']):.0f} ms, n = {len(report['busy_updates'])})"
+            if report["busy_updates"] else "none)")),
+    ]
 
 
 def _stats(runs, key):
@@ -133,9 +319,10 @@ def _stats(runs, key):
 
 
 def rows(report):
+    if "typed" not in report:
+        return open_rows(report)
     t, b = report["typed"], report["typed_while_other_session_computes"]
-    return [
-        ("page open (navigation -> Fig. 1 computed and drawn)", f"{report['page_open_s']:.1f} s"),
+    return open_rows(report) + [
         ("typed ω₁ -> summary shows the new peak", _stats(t, "summary_ms")),
         ("typed ω₁ -> plots and 3D view painted", _stats(t, "painted_ms")),
         ("  of which on the server (validate, solve, build the update)", _stats(t, "server_ms")),
@@ -152,23 +339,40 @@ def rows(report):
 def print_report(report):
     for name, value in rows(report):
         print(f"{name:72s} {value}")
-    print(f"load average {report['load_average']:.1f} on {os.cpu_count()} cores")
+    print(f"load average {report['load_average_start']:.1f} at the start, {report['load_during_opens']:.1f} "
+          f"after the page opens, {report['load_average']:.1f} at the end, on {os.cpu_count()} cores")
 
 
 def write_docs(report):
     lines = ["# Dashboard latency", "",
              "Generated by `python benchmarks/bench_dashboard.py --write-docs`: a real `panel serve app` and "
              "Debian's headless Chromium on the same machine "
-             f"({platform.machine()}, {os.cpu_count()} cores, load average {report['load_average']:.1f} at the end). "
-             "Times are on the page's clock, from the input event to the summary's DOM change and to the "
+             f"({platform.machine()}, {os.cpu_count()} cores; load average {report['load_average_start']:.1f} at the "
+             f"start, {report['load_during_opens']:.1f} after the page opens, {report['load_average']:.1f} at the end: "
+             "the machine is shared, so compare the rows of one run, not runs). "
+             "Page opens alternate between the dashboard and a minimal Panel app "
+             "(`benchmarks/minimal_app.py`: one slider, one 2,000-point Bokeh line) in the same run, each in a new "
+             "page after one warm-up open, and end when the page is drawn (Bokeh's document idle; for the "
+             "dashboard also Fig. 1's summary and the 3D view's boom). `/liveness` is asked every 50 ms by a "
+             "separate process: its longest answer is how long any other user's request waited. "
+             "Other times are on the page's clock, from the input event to the summary's DOM change and to the "
              "second animation frame after the last message that changed the page (harness.py). "
              "Every new value was checked against `wispsim.simulate` first. The case is Fig. 1 "
              "(1992 outputs, 26 stage switches).", "",
              "| measurement | result |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows(report)]
-    lines += ["", "Where the time goes: the server's part is in the table; the rest is the websocket messages and "
-              "the browser drawing the summary, the three Bokeh plots and the 3D view. The 3D view is a 2D-canvas drawing (app/beam3d.js): "
-              "with plotly's WebGL scene, software rendering on a machine without a GPU cost ~1.3 s of the "
-              "page's main thread per update and ~7 s at page open."]
+    lines += ["", "How the page open was made shorter (app/main.py, app/state.py, app/views.py): the Library and "
+              "Sweep tabs are built the first time they are shown; a paper preset as shipped is solved once per "
+              "server process and then answered from memory (the solver is deterministic); the plot lines carry "
+              "no selection and mute glyph copies (nothing is selected or muted); and the session is built in "
+              "parts, one per turn of the server's event loop (the sidebar's top and the summary first, then the "
+              "plots, the 3D view, the buttons, the rest of the sidebar), so that other sessions' requests are "
+              "answered in between: Bokeh builds a session's models on the event loop, and the longest of these "
+              "parts is now what another user can wait. The minimal app's own server also answers `/liveness` "
+              "late while its page opens, on a loaded machine: that part is Bokeh's and the machine's.",
+              "", "Where the time of an update goes: the server's part is in the table; the rest is the websocket "
+              "messages and the browser drawing the summary, the three Bokeh plots and the 3D view. The 3D view is "
+              "a 2D-canvas drawing (app/beam3d.js): with plotly's WebGL scene, software rendering on a machine "
+              "without a GPU cost ~1.3 s of the page's main thread per update and ~7 s at page open."]
     (ROOT / "docs" / "dashboard-latency.md").write_text("\n".join(lines) + "\n")
 
 
