@@ -41,8 +41,8 @@ TUBE = {"youngs_modulus_Pa": 7.0e10, "tube_outer_diameter_m": 0.02, "tube_wall_m
 # Quick case: deviation measured 2.6e-8 (M1; x_k, y_k 4.5e-9) of the peak, from PCHIP through the
 # 0.25 s table against the analytic spin function the truth integrates (0.5 s rows: 3.4e-7).
 TOL_QUICK = 1e-7
-# Slow cases (Eq. 33, or a 0.5 s table over 200 s): measured at most 4.5e-9.
-TOL_SLOW = 2e-8
+# Slow cases (Eq. 33: 4.5e-10; a 0.5 s table over 200 s: 1.3e-8 with per-mode damping).
+TOL_SLOW = 5e-8
 
 
 PHASES = np.array([-0.75, math.pi - 0.75, -0.6])
