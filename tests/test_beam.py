@@ -251,3 +251,22 @@ def test_bad_input_is_refused_with_field_value_and_range(raw, field, words):
     assert exc.value.field == field
     for w in words:
         assert w in str(exc.value)
+
+
+@pytest.mark.parametrize("name", sorted(wispsim.PRESETS))
+def test_cli_runs_every_preset_as_the_beam(name, tmp_path, capsys):
+    from wispsim.cli import main
+
+    assert main(["run", name, "--set", "model=continuum", "--out", str(tmp_path / "out.csv")]) == 0
+    assert (tmp_path / "out.csv").read_text().splitlines()[0] == ",".join(CSV_COLUMNS)
+    assert "not used by the continuous beam" in capsys.readouterr().err
+
+
+def test_cli_modes_of_the_beam(capsys):
+    from wispsim.cli import main
+
+    assert main(["modes", "fig1", "--set", "model=continuum", "--length", "150"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("continuous beam at outside length 150 m, 4 modes")
+    first = float(out.splitlines()[2].split()[1])
+    assert first == pytest.approx(1.8751040687**2 * math.sqrt(cm.wisp_EI() / (cm.WISP_RHO * 150.0**4)), rel=1e-5)  # printed to 6 digits

@@ -70,9 +70,11 @@ def _cmd_modes(args) -> int:
     scenario = load_scenario(args.scenario, args.set)
     f = spinning_frequencies(scenario, args.length)
     w = scenario.spin["omega_rad_s"]
-    print(f"chain at outside length {args.length:g} m: n = {f['n']} links of L = {scenario.chain['link_length_m']:g} m; "
-          f"spin at t = 0: [{w[0]:.6g}, {w[1]:.6g}, {w[2]:.6g}] rad/s" if scenario.spin["kind"] == "constant"
-          else f"chain at outside length {args.length:g} m: n = {f['n']}; spin taken at t = 0")
+    what = (f"continuous beam at outside length {args.length:g} m, {scenario.chain['modes']} modes"
+            if scenario.data["model"] == "continuum" else
+            f"chain at outside length {args.length:g} m: n = {f['n']} links of L = {scenario.chain['link_length_m']:g} m")
+    print(f"{what}; spin at t = 0: [{w[0]:.6g}, {w[1]:.6g}, {w[2]:.6g}] rad/s" if scenario.spin["kind"] == "constant"
+          else f"{what}; spin taken at t = 0")
     print(f"{'mode':>4}  {'non-rotating rad/s':>18}  {'Hz':>10}  {'with spin rad/s':>16}  {'Hz':>10}")
     for i, (a, b) in enumerate(zip(f["nonrotating"], f["spinning"]), 1):
         print(f"{i:>4}  {a:18.6g}  {a / (2 * np.pi):10.4g}  {b:16.6g}  {b / (2 * np.pi):10.4g}")
