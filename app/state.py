@@ -17,6 +17,7 @@ windows and results of runs that a newer request has superseded.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import math
@@ -176,10 +177,36 @@ def _reject_constant(name):
     raise ValueError(f"{name} is not a finite number")
 
 
+_preset_results: dict[str, wispsim.Result] = {}  # a paper preset as shipped (JSON) -> its result
+_preset_keys: set[str] = set()
+
+
 def stream(scenario: Scenario, chunk_points: int = STREAM_CHUNK_POINTS):
     """(progress, partial Result) windows of one run, as the linear solver advances (the
-    nonlinear model, which uploaded scenarios may ask for, arrives as one window)."""
-    return simulate_stream(scenario, chunk_points=chunk_points)
+    nonlinear model, which uploaded scenarios may ask for, arrives as one window).
+
+    A paper preset as shipped is solved once per server process and then answered from memory in
+    one window: the solver is deterministic, and every page opens on one. Results are shared
+    between sessions, so nothing may write into their arrays."""
+    if not _preset_keys:
+        _preset_keys.update(wispsim.preset(name).to_json() for name in PRESET_NAMES)
+    key = scenario.to_json()
+    if key in _preset_results:
+        return _replay(_preset_results[key])
+    it = simulate_stream(scenario, chunk_points=chunk_points)
+    return _recorded(key, it) if key in _preset_keys else it
+
+
+def _replay(result):
+    yield 1.0, result
+
+
+def _recorded(key, it):
+    parts = []
+    for progress, part in it:
+        parts.append(part)
+        yield progress, part
+    _preset_results[key] = concat_results(parts) if len(parts) > 1 else parts[0]
 
 
 def describe_error(exc: ScenarioError) -> str:
@@ -288,6 +315,10 @@ class AppState(param.Parameterized):
 
     def __init__(self, **params):
         super().__init__(**params)
+        # wraps each publication of a run's start, windows and end: the UI sets Panel's hold, so the
+        # changes they make in the views go to the browser as one message (each message costs the
+        # server a walk over every model of the page)
+        self.publish = contextlib.nullcontext
         self._suspend = 0
         self._base: dict = Scenario.from_dict(wispsim.PRESETS["fig1"]).to_dict()
         self._loaded_ui: dict = {}
@@ -406,7 +437,8 @@ class AppState(param.Parameterized):
 
     async def run(self):
         """Validate, then stream the solver's windows from a worker thread; drop superseded runs."""
-        begun = self._begin()
+        with self.publish():
+            begun = self._begin()
         if begun is None:
             return
         gen, scn, it = begun
@@ -421,12 +453,15 @@ class AppState(param.Parameterized):
                     break
                 run.add(*item)
                 if run.due() and run.progress < 1.0:
-                    self.chunk = (gen, run.take(), run.progress)
-                    self.progress = run.progress
+                    with self.publish():
+                        self.chunk = (gen, run.take(), run.progress)
+                        self.progress = run.progress
                     await asyncio.sleep(0)  # let the loop flush this window to the browser
-            self._finish(gen, scn, run)
+            with self.publish():
+                self._finish(gen, scn, run)
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
-            self._fail(gen, exc)
+            with self.publish():
+                self._fail(gen, exc)
 
     def _begin(self):
             return
