@@ -402,7 +402,7 @@ class SweepView(pn.viewable.Viewer):
             self.source.data = cell_table(spec, records)
             self._shown_spec, self._shown = spec, set(records)
         else:
-            new = [r for r, rec in records.items() if r not in self._shown or rec["status"] == "not run"]
+            new = [r for r in records if r not in self._shown]
             if new:
                 vals = {r: cell_values(records[r]) for r in new}
                 self.source.patch({k: [(r, vals[r][k]) for r in new] for k in VALUE_COLUMNS})
@@ -413,9 +413,10 @@ class SweepView(pn.viewable.Viewer):
             self.contour.data = contour_lines(spec, records, level)
             self._contour_key = key
         data = self.source.data
-        fin = [v for v in data["deflection"] if math.isfinite(v)]
-        if fin:
-            self.deflection_mapper.low, self.deflection_mapper.high = min(fin), max(max(fin), min(fin) + 1e-12)
+        fin = np.asarray(data["deflection"])[np.isfinite(data["deflection"])]
+        if fin.size:
+            lo = float(fin.min())
+            self.deflection_mapper.low, self.deflection_mapper.high = lo, max(float(fin.max()), lo + 1e-12)
         fx, fy = spec.fields
         for fig in (self.ratio_fig, self.deflection_fig):
             fig.xaxis.axis_label = _axis_label(fx)
