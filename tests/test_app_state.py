@@ -285,7 +285,9 @@ def test_the_continuous_beam_is_a_model_choice_and_presets_stay_the_chain(st):
     beam = wispsim.preset("fig1").with_overrides({"model": "continuum", "name": "fig1-modified"})
     assert st.errors == {} and st.scenario == beam
     assert st.result.summary["model"] == "continuum"
-    assert st.result.summary["peak_root_moment_Nm"] == wispsim.simulate(beam).summary["peak_root_moment_Nm"]
+    # streamed in windows: equal to the one-shot run up to round-off
+    assert st.result.summary["peak_root_moment_Nm"] == pytest.approx(
+        wispsim.simulate(beam).summary["peak_root_moment_Nm"], rel=1e-12)
     assert any("link_length_m" in f and "not used" in f for f in st.result.summary["flags"])
     assert json.loads(st.url_query()["s"])["model"] == "continuum"
     st.preset = "fig2"
