@@ -17,6 +17,7 @@ import urllib.parse
 
 import panel as pn
 import param
+from panel.io.state import set_curdoc
 
 HERE = pathlib.Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported by a test)
@@ -273,6 +274,44 @@ def _own_scroll(tab):
     return pn.Column(tab, sizing_mode="stretch_width", margin=0, styles={"overflow-x": "auto"})
 
 
+# Bokeh builds a session's models on the server's event loop, in one go: meanwhile every other
+# session of the server waits (benchmarks/bench_dashboard.py measures how long). So a page is built
+# in parts, and the loop answers others in between.
+
+def _in_turns(steps):
+    """Run ``steps`` one per turn of the server's event loop once the browser has the session's
+    first part (Panel's onload; a change made before the browser pulled the document reaches it as a
+    patch to models it does not have yet); all at once where there is no server session (a test
+    building the app)."""
+    doc = pn.state.curdoc
+    if doc is None or doc.session_context is None:
+        for step in steps:
+            step()
+        return
+    pending = list(steps)
+
+    def next_step():
+        with set_curdoc(doc):
+            pending.pop(0)()
+        if pending:
+            doc.add_next_tick_callback(next_step)
+
+    pn.state.onload(next_step)
+
+
+def _build_on_first_view(tabs: pn.Tabs, builders: dict):
+    """Fill tab ``i`` with ``builders[i]()`` the first time it is shown, once: the Library and
+    Sweep tabs were a quarter of the page's models. (Panel's ``dynamic`` tabs had the Library's
+    first render link cdn.holoviz.org, which fails on a closed network.)"""
+
+    def on_active(event):
+        build = builders.pop(event.new, None)
+        if build is not None:
+            tabs[event.new].objects = [build()]
+
+    tabs.param.watch(on_active, "active")
+
+
 def _player_frames(n_outputs: int) -> tuple[float, int]:
     """(outputs per Player frame, last frame): at most PLAYER_FRAMES frames over a run."""
     stride = max(1.0, (n_outputs - 1) / (PLAYER_FRAMES - 1))
@@ -291,6 +330,7 @@ def _query_from_request() -> dict:
 
 def create_app():
     state = AppState()
+    state.publish = pn.io.hold
     query = _query_from_request()
     pristine = not query.get("s") and query.get("preset", "fig1") in wispsim.PRESETS
     state.load_query(query, run=False)
@@ -420,8 +460,12 @@ def create_app():
             pn.state.location.search = search
 
     # ---- library --------------------------------------------------------------------------------
-    # relative paths are relative to the directory holding app/ (where `panel serve app` runs)
-    library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)), user=pn.state.user)
+    def library_tab():
+        # relative paths are relative to the directory holding app/ (where `panel serve app` runs)
+        library = LibraryView(state, LibraryStore(default_path(base=HERE.parent)), user=pn.state.user)
+        if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+            library.start_polling()
+        return library.panel
 
     # ---- layout ---------------------------------------------------------------------------------
     files_card = pn.Card(dl_csv, dl_json, dl_report, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
@@ -429,46 +473,48 @@ def create_app():
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
     traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
     view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
-    single = pn.Column(
-        pn.Row(progress, sizing_mode="stretch_width"),
-        summary,
-        # side by side while both get their minimum width, else the 3D view below the plots
-        pn.Row(pn.Column(traces, sizing_mode="stretch_width", styles={"flex": "58 1 460px", "min-width": "0"}),
-               pn.Column(view3d, sizing_mode="stretch_width", styles={"flex": "42 1 330px", "min-width": "0"}),
-               sizing_mode="stretch_width", styles={"flex-wrap": "wrap"}),
-        pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width", styles={"flex-wrap": "wrap"}),
-        nl_msg,
-        status,
-        sizing_mode="stretch_width",
-    )
-    # not dynamic: components first rendered in a lazily built tab link Panel's loading.css from
-    # cdn.holoviz.org (panel 1.9.4), which fails on a closed network (test_library_save_and_load)
+    # side by side while both get their minimum width, else the 3D view below the plots
+    plots_row = pn.Row(sizing_mode="stretch_width", styles={"flex-wrap": "wrap"})
+    single = pn.Column(pn.Row(progress, sizing_mode="stretch_width"), summary, plots_row, sizing_mode="stretch_width")
     # inactive tabs are laid out (visibility: hidden): each tab scrolls its own overflow, so a wide
     # hidden tab cannot make the page scroll sideways in a narrow window
-    tabs = pn.Tabs(("Single run", single), ("Library", _own_scroll(library.panel)), sizing_mode="stretch_width",
-                   dynamic=False)
+    tabs = pn.Tabs(("Single run", single), ("Library", _own_scroll(pn.Spacer(height=0))),
+                   ("Sweep", _own_scroll(pn.Spacer(height=0))),
+                   sizing_mode="stretch_width", dynamic=False)
 
     def select_single_run():
         tabs.active = 0
 
-    tabs.append(("Sweep", _own_scroll(_sweep_tab(state, select_single_run))))
+    _build_on_first_view(tabs, {1: library_tab, 2: lambda: _sweep_tab(state, select_single_run)})
 
+    side = controls.sidebar() + [files_card]
+    sidebar = pn.Column(*side[:3], sizing_mode="stretch_width", margin=0)
     template = OfflineTemplate(
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",
         logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
         sidebar_width=360, raw_css=[CSS],
+        # no header spinner: Panel turns every session's on for any session's callback, and the
+        # updates of 20 spinners per event took a quarter of the server's time in the load test
+        busy_indicator=None,
         # one root per area: Bokeh re-walks every model of the document for each root it adds
-        sidebar=[pn.Column(*controls.sidebar(), files_card, sizing_mode="stretch_width", margin=0)],
+        sidebar=[sidebar],
         main=[pn.Column(banner, tabs, sizing_mode="stretch_width", margin=0)],
         header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
 
+    _in_turns([
+        lambda: plots_row.append(pn.Column(traces, sizing_mode="stretch_width",
+                                           styles={"flex": "58 1 460px", "min-width": "0"})),
+        lambda: plots_row.append(pn.Column(view3d, sizing_mode="stretch_width",
+                                           styles={"flex": "42 1 330px", "min-width": "0"})),
+        lambda: single.extend([pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width",
+                                      styles={"flex-wrap": "wrap"}), nl_msg, status]),
+        lambda: sidebar.extend(side[3:]),  # below the fold
+    ])
     on_message()
     on_result()
     if not pristine:
         pn.state.onload(state.run)  # a linked scenario may be long: stream it after the page is up
-    if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
-        library.start_polling()
     template.wispsim_state = state  # for tests / debugging
     return template
 
