@@ -73,8 +73,10 @@ class Beam3D:
         else:
             self.pane.frame = frame
         scale = r.summary["peak_tip_deflection_m"]
-        self.caption.object = (f"<b>t = {r.t[i]:.0f} s</b> · l = {r.length[i]:.1f} m · n = {int(r.n_links[i])} links"
-                               f" · tip x₁ = {shown(r.tip_x[i], scale)} m, y₁ = {shown(r.tip_y[i], scale)} m")
+        points = "sample points" if r.model == "continuum" else "links"  # the beam has no links
+        self.caption.object = (f"<b>t = {r.t[i]:.0f} s</b> · l = {r.length[i]:.1f} m · "
+                               f"n = {int(r.n_links[i])} {points} · tip x₁ = {shown(r.tip_x[i], scale)} m, "
+                               f"y₁ = {shown(r.tip_y[i], scale)} m")
 
     def _on_change(self, *events):
         self._redraw(static=any(e.name in ("result", "exaggeration") for e in events))

@@ -68,6 +68,11 @@ def test_round_off_is_shown_as_zero_relative_to_the_largest_deflection():
     text = _text(views.summary_html(r))
     assert "|x₁| 0 m" in text and f"|y₁| {r.summary['peak_tip_y_m']:.3g} m" in text
     assert views.shown(2e-9, 1.0) == "2e-09" and views.shown(-1e-9, 1.0) == "0" and views.shown(0.0, 0.0) == "0"
+    from beam3d import Beam3D
+    caption = Beam3D(state).caption.object  # the 3D view's caption at the peak
+    assert "tip x₁ = 0 m" in caption and "26 links" in caption
+    state.model = "continuum"
+    assert "sample points" in Beam3D(state).caption.object
 
 
 def test_chain_cards_say_how_far_the_chain_is_from_the_continuous_beam():
