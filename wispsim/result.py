@@ -135,7 +135,7 @@ class Result:
         beam_m = self.summary_extra.get("beam_peak_root_moment_Nm")
         if beam_tip is None or beam_m is None:
             return {}
-        ratio = lambda a, b: a / b - 1 if b > 0 else float("nan")  # noqa: E731
+        ratio = lambda a, b: a / b - 1 if b > 0 else None  # noqa: E731  (no deflection at all: undefined)
         return {"discretization_error": {"tip_deflection": ratio(ptip, beam_tip), "root_moment": ratio(pm, beam_m)}}
 
     def table(self) -> dict[str, np.ndarray]:

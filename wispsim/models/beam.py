@@ -53,7 +53,7 @@ class Prepared:
         self.all_terms = system_terms(self.mats, self.r, self.EI, self.EJ, self.rho, self.zeta)
         terms = self.all_terms[:, self.active][:, :, a]
         self.used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))  # terms that act on the active coordinates
-        self.terms = terms[self.used].reshape(len(self.used), -1)
+        self.terms = terms[self.used].reshape(len(self.used), terms.shape[1] * terms.shape[2])
 
     def active_coordinates(self) -> np.ndarray:
         """The modal coordinates that can move. With omega_3 = 0 and one of omega_1, omega_2 zero at all
