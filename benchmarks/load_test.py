@@ -1,13 +1,15 @@
-"""Load test: many concurrent dashboard sessions against ONE `panel serve app` process (issue 6).
+"""Load test: many concurrent dashboard sessions against one `panel serve app` (one or more processes).
 
-    .venv/bin/python benchmarks/load_test.py                      # 20 sessions for 60 s
+    .venv/bin/python benchmarks/load_test.py                      # 20 sessions for 60 s, think 5 s
+    .venv/bin/python benchmarks/load_test.py --procs 1,2          # the same against 1, then 2 processes
     .venv/bin/python benchmarks/load_test.py --sessions 30 --duration 120 --json out.json
 
 What it does, all on the loopback interface and bounded in count and time:
 
 1. starts `panel serve app` on 127.0.0.1 (a free port) in its own process group, with small
    `--check-unused-sessions` / `--unused-session-lifetime` so closed sessions are discarded quickly,
-   and waits for `/liveness`;
+   and `--num-procs N` with --procs N > 1 (the kernel spreads connections over the N processes;
+   each session lives in the one its websocket reached), and waits for `/liveness`;
 2. opens N sessions with `bokeh.client.pull_session`, --open-concurrency at a time (each builds
    the app on the server, as a browser tab does), and tells the server each one is rendered
    (Bokeh's DocumentReady event, as BokehJS does); every session then reads the server's messages
@@ -74,8 +76,9 @@ class Server:
     """One `panel serve app` process on 127.0.0.1, in its own process group."""
 
     def __init__(self, port: int, check_ms: int, lifetime_ms: int, num_threads: int, workdir: Path,
-                 app: Path = ROOT / "app"):
+                 app: Path = ROOT / "app", num_procs: int = 1):
         self.port = port
+        self.num_procs = num_procs
         self.app_name = app.name
         self.url = f"http://127.0.0.1:{port}"
         self.log_path = workdir / "server.log"
@@ -86,6 +89,8 @@ class Server:
                "--stats-log-frequency", "1000", "--log-level", "debug"]
         if num_threads > 0:
             cmd += ["--num-threads", str(num_threads)]
+        if num_procs > 1:
+            cmd += ["--num-procs", str(num_procs)]
         # a throw-away library; the modal-table cache stays the user's (content-addressed, atomic writes)
         env = dict(os.environ, WISPSIM_LIBRARY=str(workdir / "library.sqlite3"), BOKEH_RESOURCES="server")
         self.cmd = cmd
@@ -136,9 +141,11 @@ class Server:
         return self.log_path.read_text(errors="replace")
 
     def session_count(self, since: int = 0) -> int | None:
-        """The last '/app has N sessions with M unused' line of the server's stats log (after ``since``)."""
+        """Sessions held, from the server's stats log (after ``since``): each process logs '/app has N
+        sessions with M unused' once a second (forked processes all under the parent's pid), so the
+        sum of the last line of each of the ``num_procs`` processes is taken as the last that many lines."""
         found = re.findall(rf"/{self.app_name} has (\d+) sessions with (\d+) unused", self.log_text()[since:])
-        return int(found[-1][0]) if found else None
+        return sum(int(n) for n, _ in found[-self.num_procs:]) if found else None
 
     def error_lines(self) -> list[str]:
         return [ln for ln in self.log_text().splitlines()
@@ -454,15 +461,16 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
 def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, update_timeout: float = 60.0,
         think_s: float = 0.5, check_ms: int = 1000, lifetime_ms: int = 3000, num_threads: int = 0,
         rounds: int = 1, open_concurrency: int = 2, cleanup_timeout: float = 60.0, app: Path = ROOT / "app",
-        log=print) -> dict:
+        num_procs: int = 1, log=print) -> dict:
     """Run the load test; returns the report (see ``format_report``). Bounded: every wait has a limit."""
     assert 1 <= sessions <= 200 and 0 < duration <= 3600 and 1 <= max_updates <= 100_000 and 1 <= rounds <= 10
     import_panel_models()
     import_app_models(Path(app).resolve())
     workdir = Path(tempfile.mkdtemp(prefix="wispsim-load-"))
-    server = Server(free_port(), check_ms, lifetime_ms, num_threads, workdir, app=Path(app).resolve())
+    server = Server(free_port(), check_ms, lifetime_ms, num_threads, workdir, app=Path(app).resolve(),
+                    num_procs=num_procs)
     report: dict = {"sessions": sessions, "duration_s": duration, "think_s": think_s, "rounds": rounds,
-                    "num_threads": num_threads, "server_cmd": " ".join(server.cmd[1:])}
+                    "num_threads": num_threads, "num_procs": num_procs, "server_cmd": " ".join(server.cmd[1:])}
     peak = [0]
     sampling = threading.Event()
 
@@ -522,7 +530,7 @@ def format_report(r: dict) -> str:
     nan = float("nan")
     lines = [
         f"sessions {r['sessions']} × {r['duration_s']:g} s × {r['rounds']} round(s) "
-        f"(think {r['think_s']:g} s, --num-threads {r['num_threads']})",
+        f"(think {r['think_s']:g} s, --num-threads {r['num_threads']}, server processes {r.get('num_procs', 1)})",
         f"updates {r.get('updates', 0)} ({r.get('throughput_updates_per_s', 0):.2f}/s; "
         f"fewest in one session {r.get('updates_per_session_min', 0)})",
         f"update latency p50 {r.get('latency_p50_s', nan):.2f} s, p95 {r.get('latency_p95_s', nan):.2f} s, "
@@ -543,13 +551,68 @@ def format_report(r: dict) -> str:
     return "\n".join(lines)
 
 
+DOCS = ROOT / "docs" / "docker.md"
+SECTION = "## Capacity / scale-out"
+
+
+def capacity_section(reports: list[dict], command: str) -> str:
+    """The "Capacity / scale-out" section of docs/docker.md: one row per server-process count."""
+    r0 = reports[0]
+    rows = [f"| {r['num_procs']} | {r['latency_p50_s']:.2f} / {r['latency_p95_s']:.2f} / {r['latency_max_s']:.2f} s | "
+            f"{r['throughput_updates_per_s']:.2f} | {r['errors']} | {r['open_p50_s']:.1f} s | "
+            f"{r['server_cpu_cores']:.2f} | {r['rss_peak_mib']:.0f} MiB | {r['machine_load_avg']:.1f} |" for r in reports]
+    return "\n".join([
+        SECTION, "",
+        f"Measured with `{command}` (written by its `--write-docs`): {r0['sessions']} sessions, each opened "
+        "like a browser tab (bokeh.client, which reads every message the server sends) and changing ω₁ "
+        f"every {r0['think_s']:g} s after its previous update arrived, for {r0['duration_s']:g} s; the latency is "
+        "from setting the value to the summary changing in that session. The runs are one after the other on "
+        f"the same {r0['cpu_count']}-core machine, which other work shared (its load average at the end of each "
+        "run is in the table, and slows every figure: compare the rows, not machines).", "",
+        "| server processes | update latency p50 / p95 / max | updates/s | errors | session open p50 | "
+        "server CPU (cores busy) | server RSS, peak | machine load |",
+        "|---|---|---|---|---|---|---|---|", *rows, "",
+        "- One process runs every session's Python (building pages, validating, serialising updates) on one "
+        "event loop, and the solver in threads that share its interpreter lock: it uses at most about one "
+        "core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
+        "same port; the kernel hands each new connection to one of them and a session lives in the process "
+        "its websocket reached. Use at most one per core.",
+        "- A browser's page request and its websocket are two connections: when they reach different "
+        "processes, the second builds the session again from the link (the URL's scenario and the sign-in "
+        "travel in the session token) and the first is discarded after `WISPSIM_UNUSED_SESSION_LIFETIME_MS`. "
+        "About half the page opens then cost two session builds.",
+        "- Each process has its own sessions, memory and nonlinear-check worker; the scenario library is the "
+        "one SQLite file on the volume, so every process lists the same entries.",
+        "- Stopping: the parent exits on SIGTERM without waiting for the workers; `docker stop` ends the whole "
+        "container. Outside Docker, signal the process group (`kill -TERM -PGID`), as `tests/test_load.py` does.",
+        "- More than one machine: run a container per machine behind a reverse proxy that keeps a client on "
+        "one backend (e.g. nginx `ip_hash`) and proxies the websocket upgrade; not tested here.",
+        "",
+    ])
+
+
+def write_docs(reports: list[dict], command: str) -> None:
+    """Replace (or append) the section in docs/docker.md; the rest of the file is left as it is."""
+    text = DOCS.read_text(encoding="utf-8")
+    section = capacity_section(reports, command)
+    if SECTION in text:
+        head, _, rest = text.partition(SECTION)
+        nxt = rest.find("\n## ")
+        text = head + section + (rest[nxt + 1:] if nxt >= 0 else "")
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    DOCS.write_text(text, encoding="utf-8")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sessions", type=int, default=20)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds of load per session")
     ap.add_argument("--max-updates", type=int, default=1000, help="cap on updates per session")
     ap.add_argument("--update-timeout", type=float, default=60.0)
-    ap.add_argument("--think", type=float, default=0.5, help="pause between a session's updates (s)")
+    ap.add_argument("--think", type=float, default=5.0, help="pause between a session's updates (s)")
+    ap.add_argument("--procs", default="1", help="server processes (panel serve --num-procs); a list such as "
+                    "1,2 runs the test once per entry, one after the other")
     ap.add_argument("--num-threads", type=int, default=0, help="panel serve --num-threads (0: off, the image's default)")
     ap.add_argument("--open-concurrency", type=int, default=2, help="sessions opening at the same time")
     ap.add_argument("--rounds", type=int, default=1, help="open/load/close rounds against the same server")
@@ -557,14 +620,21 @@ def main(argv=None) -> int:
     ap.add_argument("--unused-session-lifetime", type=int, default=3000, help="ms")
     ap.add_argument("--app", type=Path, default=ROOT / "app", help="the Panel app directory (default: app/)")
     ap.add_argument("--json", type=Path, help="write the report as JSON here")
+    ap.add_argument("--write-docs", action="store_true",
+                    help='write the "Capacity / scale-out" section of docs/docker.md from this run')
     a = ap.parse_args(argv)
-    r = run(sessions=a.sessions, duration=a.duration, max_updates=a.max_updates, update_timeout=a.update_timeout,
-            think_s=a.think, num_threads=a.num_threads, rounds=a.rounds, open_concurrency=a.open_concurrency, check_ms=a.check_unused_sessions,
-            lifetime_ms=a.unused_session_lifetime, app=a.app)
-    print(format_report(r))
+    reports = []
+    for procs in [int(x) for x in a.procs.split(",")]:
+        reports.append(run(sessions=a.sessions, duration=a.duration, max_updates=a.max_updates,
+                           update_timeout=a.update_timeout, think_s=a.think, num_threads=a.num_threads,
+                           rounds=a.rounds, open_concurrency=a.open_concurrency, check_ms=a.check_unused_sessions,
+                           lifetime_ms=a.unused_session_lifetime, app=a.app, num_procs=procs))
+        print(format_report(reports[-1]), flush=True)
     if a.json:
-        a.json.write_text(json.dumps(r, indent=2))
-    return 0 if r.get("errors") == 0 else 1
+        a.json.write_text(json.dumps(reports[0] if len(reports) == 1 else reports, indent=2))
+    if a.write_docs:
+        write_docs(reports, " ".join(["python benchmarks/load_test.py", *(argv if argv is not None else sys.argv[1:])]))
+    return 0 if all(r.get("errors") == 0 for r in reports) else 1
 
 
 if __name__ == "__main__":

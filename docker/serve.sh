@@ -11,6 +11,7 @@ set -eu
 : "${WISPSIM_PORT:=5006}"
 : "${WISPSIM_ALLOW_WEBSOCKET_ORIGIN:=localhost:5006}"
 : "${WISPSIM_NUM_THREADS:=0}"
+: "${WISPSIM_PROCS:=1}"
 : "${WISPSIM_CHECK_UNUSED_SESSIONS_MS:=5000}"
 : "${WISPSIM_UNUSED_SESSION_LIFETIME_MS:=15000}"
 : "${WISPSIM_WEBSOCKET_MAX_MESSAGE_BYTES:=10485760}"
@@ -24,7 +25,7 @@ here=$(dirname "$0")
 
 fail() { echo "serve.sh: $*" >&2; exit 64; }
 
-for pair in "WISPSIM_PORT=$WISPSIM_PORT" "WISPSIM_NUM_THREADS=$WISPSIM_NUM_THREADS" \
+for pair in "WISPSIM_PORT=$WISPSIM_PORT" "WISPSIM_NUM_THREADS=$WISPSIM_NUM_THREADS" "WISPSIM_PROCS=$WISPSIM_PROCS" \
     "WISPSIM_CHECK_UNUSED_SESSIONS_MS=$WISPSIM_CHECK_UNUSED_SESSIONS_MS" \
     "WISPSIM_UNUSED_SESSION_LIFETIME_MS=$WISPSIM_UNUSED_SESSION_LIFETIME_MS" \
     "WISPSIM_WEBSOCKET_MAX_MESSAGE_BYTES=$WISPSIM_WEBSOCKET_MAX_MESSAGE_BYTES"; do
@@ -100,13 +101,19 @@ fi
 
 thread_flags=""
 [ "$WISPSIM_NUM_THREADS" -gt 0 ] && thread_flags="--num-threads=$WISPSIM_NUM_THREADS"
+# Several server processes on one port (docs/docker.md, "Capacity / scale-out"): the kernel hands
+# each new connection to one of them; a session lives in the process its websocket reached.
+[ "$WISPSIM_PROCS" -ge 1 ] || fail "WISPSIM_PROCS must be at least 1, got '$WISPSIM_PROCS'"
+proc_flags=""
+[ "$WISPSIM_PROCS" -gt 1 ] && proc_flags="--num-procs=$WISPSIM_PROCS"
 
-# shellcheck disable=SC2086  # origin/thread/auth flags are word lists on purpose (globbing is off)
+# shellcheck disable=SC2086  # origin/thread/proc/auth flags are word lists on purpose (globbing is off)
 exec panel serve app \
   --address "$WISPSIM_ADDRESS" \
   --port "$WISPSIM_PORT" \
   $origin_flags \
   $thread_flags \
+  $proc_flags \
   $auth_flags \
   --check-unused-sessions "$WISPSIM_CHECK_UNUSED_SESSIONS_MS" \
   --unused-session-lifetime "$WISPSIM_UNUSED_SESSION_LIFETIME_MS" \

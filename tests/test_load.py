@@ -1,4 +1,5 @@
-"""Load: 20 concurrent sessions against one `panel serve app` (benchmarks/load_test.py), loopback only.
+"""Load: 20 concurrent sessions against one `panel serve app` (benchmarks/load_test.py), loopback only;
+and the scale-out setting (several server processes from docker/serve.sh).
 
 Two rounds of 20 sessions × ~15 s of ω1 updates each, against the same server. Asserts no errors
 (client exceptions, update time-outs, error banners, server tracebacks), that every session got
@@ -9,12 +10,22 @@ cleanup is not runaway: within a bounded ratio of the first round's (a per-sessi
 
 from __future__ import annotations
 
+import html
 import importlib.util
 import json
+import os
+import re
+import signal
+import socket
+import subprocess
 import sys
+import time
+import urllib.request
 from pathlib import Path
 
 import pytest
+
+import wispsim
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,3 +59,69 @@ def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
     first, second = report["rss_after_cleanup_by_round_mib"]
     assert second <= MAX_CLEANUP_GROWTH * first, text
     assert report["server_exit_code"] == 0, text
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
+    """Scale-out as documented (docs/docker.md, "Capacity / scale-out"): docker/serve.sh with
+    WISPSIM_PROCS=2 runs two server processes on one port; sessions opened against it come from
+    both, each shows its link's scenario computed by the core, and SIGTERM to the group ends all."""
+    import psutil
+    from bokeh.client import pull_session
+
+    lt = _load_test_module()
+    lt.import_panel_models()
+    lt.import_app_models(ROOT / "app")
+    port = _free_port()
+    bin_dir = Path(sys.executable).parent
+    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", WISPSIM_PROCS="2",
+               WISPSIM_ADDRESS="127.0.0.1", WISPSIM_PORT=str(port), WISPSIM_ALLOW_WEBSOCKET_ORIGIN=f"127.0.0.1:{port}",
+               WISPSIM_LIBRARY=str(tmp_path / "library.sqlite3"), WISPSIM_LOG_LEVEL="debug")
+    log_path = tmp_path / "server.log"
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen([str(ROOT / "docker" / "serve.sh"), "--stats-log-frequency", "500"], cwd=ROOT, env=env,
+                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert proc.poll() is None, log_path.read_text()[-3000:]
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{port}/liveness", timeout=5)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "no /liveness answer in 120 s:\n" + log_path.read_text()[-3000:]
+                time.sleep(0.5)
+        workers = psutil.Process(proc.pid).children()
+        assert len(workers) == 2, [w.cmdline() for w in workers]
+        want = {name: f"{wispsim.simulate(wispsim.preset(name)).summary['peak_root_moment_Nm']:.4g}"
+                for name in ("fig1", "fig2")}
+        sessions = []
+        try:
+            for i in range(8):
+                name = ("fig1", "fig2")[i % 2]
+                sessions.append(pull_session(url=f"http://127.0.0.1:{port}/app", arguments={"preset": name}))
+                _, summary, _ = lt.find_models(sessions[-1].document)
+                shown = re.search(r'ws-peak-M">([^<]*)<', html.unescape(summary.text))
+                assert shown and shown.group(1) == want[name], (name, summary.text[:300])
+            # each open session is a websocket held by the worker process that serves it
+            held = {w.pid: sum(1 for c in w.net_connections("tcp") if c.laddr.port == port and c.status == "ESTABLISHED")
+                    for w in workers}
+            assert all(n >= 1 for n in held.values()) and sum(held.values()) >= len(sessions), held
+        finally:
+            for session in sessions:
+                session.close()
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(30)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            os.killpg(proc.pid, signal.SIGKILL)
+    gone, alive = psutil.wait_procs(workers, timeout=30)  # SIGTERM reached the whole group
+    for p in alive:
+        p.kill()
+    assert not alive, f"worker processes still running 30 s after SIGTERM to the group: {alive}"
