@@ -18,7 +18,8 @@ healthy, runs as uid 10001, serves the page with no external host, refuses a for
 origin, keeps the library on its named volume across ``docker rm``, stops with exit code 0 within
 10 s with a session open, and exits non-zero with the reason in ``docker logs`` on a bad setting;
 sign-in guards the page but not the health check; parquet output says what is missing; the compose
-file's ``sweeps`` profile runs a sweep from the dashboard container on the two workers.
+file's ``sweeps`` profile runs a sweep on the two workers from the CLI in the dashboard container, and
+from the Sweep tab's view object there.
 """
 
 from __future__ import annotations
@@ -711,7 +712,19 @@ def test_compose_sweeps_profile_runs_a_sweep_on_the_workers(image, compose, tmp_
         after = json.loads(compose_run("exec", "-T", "dashboard", "python", "-c", counts).stdout)
         ran = {w: after[w] - before.get(w, 0) for w in after}
         assert len(ran) == 2 and all(n > 0 for n in ran.values()), f"tasks run per worker: {ran}"
-        _timing(f"{compose}: sweeps profile up, 16-scenario sweep on the workers {ran}, "
+
+        # the Sweep tab's own view object (app/sweep_view.py), in the dashboard's process environment:
+        # it reads WISPSIM_DASK_SCHEDULER from the compose file and runs its sweep on the workers
+        tab = ("import json, sys; sys.path.insert(0, '/opt/wispsim/app'); from sweep_view import SweepView; "
+               "v = SweepView(on_select=lambda *a: None); v.x_n.value = v.y_n.value = 3; v.run_blocking(); "
+               "print(json.dumps({'ran_on': v.ran_on, 'error': v.error, "
+               "'status': sorted({r['status'] for r in v.records.values()}), 'n': len(v.records)}))")
+        r = compose_run("exec", "-T", "dashboard", "python", "-c", tab)
+        out = json.loads(r.stdout.strip().splitlines()[-1])
+        assert out == {"ran_on": "on Dask at tcp://dask-scheduler:8786", "error": None, "status": ["ok"], "n": 9}, out
+        final = json.loads(compose_run("exec", "-T", "dashboard", "python", "-c", counts).stdout)
+        assert sum(final.values()) > sum(after.values()), (after, final)
+        _timing(f"{compose}: sweeps profile up, CLI sweep of 16 on the workers {ran}, Sweep tab's 9 on Dask, "
                 f"{time.monotonic() - t0:.0f} s")
     finally:
         compose_run("down", "-v", "--remove-orphans", "-t", "10", check=False)
