@@ -270,3 +270,27 @@ def test_cli_modes_of_the_beam(capsys):
     assert out.startswith("continuous beam at outside length 150 m, 4 modes")
     first = float(out.splitlines()[2].split()[1])
     assert first == pytest.approx(1.8751040687**2 * math.sqrt(cm.wisp_EI() / (cm.WISP_RHO * 150.0**4)), rel=1e-5)  # printed to 6 digits
+
+
+def test_spin_about_b2_mirrors_spin_about_b1():
+    # a quarter turn of omega about b3 turns the deflection with it (EI = EJ): x1(omega b2) = -y1(omega b1)
+    def run(spin):
+        sc = _short(spin).with_overrides({"boom.EJ_Nm2": None, "initial_state": "steady_spin"})
+        return wispsim.simulate(sc)
+
+    about1, about2 = run([DEG, 0.0, 0.1 * DEG]), run([0.0, DEG, 0.1 * DEG])
+    scale = np.abs(about1.tip_y).max()
+    assert np.abs(about2.tip_x + about1.tip_y).max() < 1e-9 * scale
+    assert np.abs(about2.tip_y - about1.tip_x).max() < 1e-9 * scale
+    np.testing.assert_allclose(about2.root_moment, about1.root_moment, rtol=1e-9, atol=1e-9 * about1.root_moment.max())
+
+
+def test_spin_table_and_spinup_inputs():
+    const = _short([DEG, 0.0, 0.1 * DEG])
+    table = const.with_overrides({"spin.kind": "table", "spin.table_t_s": [0.0, 500.0],
+                                  "spin.table_omega_rad_s": [[DEG, 0.0, 0.1 * DEG]] * 2})
+    a, b = wispsim.simulate(const), wispsim.simulate(table)
+    np.testing.assert_allclose(b.root_moment, a.root_moment, rtol=1e-12)
+    spin = const.with_overrides({"spin.kind": "spinup", "spin.rise_time_s": 60.0, "chain.modes": 2})
+    fast, ref = wispsim.simulate(spin), wispsim.simulate(spin, method="reference")
+    assert np.abs(fast.root_moment - ref.root_moment).max() < 1e-4 * ref.root_moment.max()
