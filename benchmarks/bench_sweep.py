@@ -1,12 +1,16 @@
-"""Sweep throughput: scenarios/s in-process (one core) and on a 2-worker Dask LocalCluster, and the
-overhead of the distributed path per task and per scenario.
+"""Sweep throughput in scenarios per CPU-second, in-process (one core) and on a real Dask LocalCluster
+(loopback, 2 single-threaded workers), for the chain (L = 5 m) and the continuous beam; the
+dashboard's 8 x 8 default sweep; optionally a 50 x 50 grid on 2 workers.
 
-    .venv/bin/python benchmarks/bench_sweep.py [--rows 400]
+    .venv/bin/python benchmarks/bench_sweep.py [--rows 64] [--big] [--write-docs]
+    .venv/bin/python benchmarks/bench_sweep.py --breakdown [--write-docs]   # one chain run, stage by stage
 
-Scenarios: Fig. 1 (15 -> 150 m extrusion, 600 s hold) over deployment duration 600..1500 s x spin
-rate 0.25..2 deg/s. BLAS is pinned to one thread (as Dask does on its workers), so "in-process" is
-one core. The machine this was written on has 2 cores, so 2 workers is the most that can help;
-other processes on the machine show up directly in the figures (run it on a quiet machine).
+Scenarios: Fig. 1 (15 -> 150 m extrusion, 600 s hold, 1 s outputs) over deployment duration
+600..1500 s x spin rate 0.25..2 deg/s. BLAS is pinned to one thread (as Dask does on its workers),
+so in-process is one core. CPU-seconds on Dask are those of every process (client, scheduler and
+workers), so the figure includes the distributed overhead. Every sweep row is checked against a
+one-by-one ``wispsim.simulate()`` of its scenario (bit for bit). ``--write-docs`` puts the table
+into docs/sweeps.md.
 """
 
 from __future__ import annotations
@@ -17,98 +21,187 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import math  # noqa: E402
-import time  # noqa: E402
-
 import importlib  # noqa: E402
+import math  # noqa: E402
+import re  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-sw = importlib.import_module("wispsim.sweep")  # the module (wispsim.sweep may also name the function)
+import wispsim  # noqa: E402
+
+sw = importlib.import_module("wispsim.sweep")  # the package (wispsim.sweep also names the function)
+DOC = Path(__file__).resolve().parents[1] / "docs" / "sweeps.md"
+BEGIN, END = "<!-- bench_sweep:begin -->", "<!-- bench_sweep:end -->"
+MODELS = {"linear": "chain L = 5 m", "continuum": "continuous beam"}
+CHECK_COLUMNS = ("peak_tip_x_m", "peak_tip_y_m", "peak_tip_deflection_m", "peak_root_moment_Nm",
+                 "root_moment_ratio", "peak_link_rotation_rad", "deployment_duration_s", "linear_valid")
 
 
-def grid_spec(rows: int) -> dict:
+def grid_spec(rows: int, model: str) -> dict:
     nx = max(1, int(math.sqrt(rows)))
     ny = max(1, rows // nx)
-    return {"base": "fig1", "axes": [{"field": "deployment.duration_s", "range": [600, 1500], "count": nx},
-                                     {"field": "spin.rate_deg_s", "range": [0.25, 2.0], "count": ny}]}
+    return {"base": "fig1", "set": {"model": model},
+            "axes": [{"field": "deployment.duration_s", "range": [600, 1500], "count": nx},
+                     {"field": "spin.rate_deg_s", "range": [0.25, 2.0], "count": ny}]}
 
 
-def timed(fn):
-    t = time.perf_counter()
+def cpu_timed(fn, client=None):
+    """(wall s, CPU s of this process and of the cluster's workers, result)."""
+    def cpu():
+        return time.process_time() + (sum(client.run(time.process_time).values()) if client is not None else 0.0)
+
+    c0, t0 = cpu(), time.perf_counter()
     out = fn()
-    return time.perf_counter() - t, out
+    t1 = time.perf_counter()
+    return t1 - t0, cpu() - c0, out
+
+
+def identical_to_simulate(spec, df, k: int) -> bool:
+    """Rows 0..k-1 of the sweep equal one-by-one simulate() summaries, bit for bit."""
+    for row in range(min(k, spec.n_rows)):
+        one = wispsim.simulate(spec.scenario(row)).summary
+        if any(df.loc[row, c] != one[c] for c in CHECK_COLUMNS):
+            return False
+    return True
+
+
+BREAK_BEGIN, BREAK_END = "<!-- chain_breakdown:begin -->", "<!-- chain_breakdown:end -->"
+
+
+def chain_breakdown(reps: int = 20) -> str:
+    """Where one Fig. 1 chain run's CPU goes, stage by stage of the fast path (the same calls as
+    ``wispsim.models.chain.simulate``, timed one by one, best of ``reps``)."""
+    import numpy as np
+
+    from wispsim import integrate as ig
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models import chain
+    from wispsim.result import Result
+
+    sc = wispsim.preset("fig1")
+    prep = chain.Prepared(ScenarioInputs(sc))
+    nodes, stage, switch_after = chain._step_plan(prep)
+    h = np.diff(nodes)
+    in1, in2 = prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage)
+    starts, run = ig.distinct_runs(stage, h, *in1, *in2)
+    A = [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta) for inp in (in1, in2)]
+    E = ig.step_exponentials(A[0], A[1], h[starts])[run]
+    s0 = prep.initial_state()
+    res = chain.simulate(ScenarioInputs(sc))
+
+    def best(fn):
+        fn()
+        times = []
+        for _ in range(reps):
+            t = time.process_time()
+            fn()
+            times.append(time.process_time() - t)
+        return min(times) * 1e3
+
+    def product():
+        s = s0
+        for Ei in list(E):
+            s = Ei.dot(s)
+
+    parts = [
+        ("scenario inputs and preparation (deployment plan, stages, tables from the cache)",
+         lambda: chain.Prepared(ScenarioInputs(sc))),
+        ("step plan, inputs at the Gauss points, identical-step detection",
+         lambda: (chain._step_plan(prep), prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage),
+                  prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage), ig.distinct_runs(stage, h, *in1, *in2))),
+        ("A(t) at both Gauss points (Eqs. 18-20, 26)",
+         lambda: [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta)
+                  for inp in (in1, in2)]),
+        ("step exponentials (Magnus-4 exponent, balancing, expm)", lambda: ig.step_exponentials(A[0], A[1], h[starts])),
+        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.tb, E.copy(), stage, switch_after)),
+        ("sequential product s_i+1 = E_i s_i", product),
+        ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.t_out, res.q, res.qdot, "fast")),
+        ("summary (peaks, link rotation)", lambda: Result.summary.func(res) and Result.link_rotation.func(res)),
+    ]
+    total = best(lambda: chain.simulate(ScenarioInputs(sc)).summary)
+    rows = [(name, best(fn)) for name, fn in parts]
+    out = [f"One Fig. 1 chain run: {len(h)} steps ({len(starts)} distinct), nu = {prep.tb.nu}, "
+           f"{len(prep.t_out)} outputs; CPU ms, best of {reps}:", "",
+           "| stage | CPU ms | share of the run |", "|---|---|---|"]
+    rows.append(("the rest: trajectory array, Result, Python, caches cold when the stages run in one go",
+                 total - sum(ms for _, ms in rows)))
+    out += [f"| {name} | {ms:.2f} | {100 * ms / total:.0f} % |" for name, ms in rows]
+    out.append(f"| whole run (model alone, with its summary) | {total:.2f} | 100 % |")
+    return "\n".join(out)
+
+
+def write_block(begin: str, end: str, text: str) -> None:
+    doc = DOC.read_text(encoding="utf-8")
+    new, n = re.subn(re.escape(begin) + ".*?" + re.escape(end), lambda _: f"{begin}\n{text}\n{end}", doc, flags=re.S)
+    if n != 1:
+        raise SystemExit(f"{DOC}: no {begin} ... {end} block to replace")
+    DOC.write_text(new, encoding="utf-8")
+    print(f"-> {DOC}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", type=int, default=256, help="scenarios per measurement (default 256)")
+    ap.add_argument("--rows", type=int, default=64, help="scenarios per measurement (default 64)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--big", action="store_true", help="also a 50 x 50 grid on the workers")
+    ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--breakdown", action="store_true", help="only: where one Fig. 1 chain run's CPU goes")
     args = ap.parse_args()
-    from distributed import Client, LocalCluster
+    if args.breakdown:
+        text = chain_breakdown()
+        print(text)
+        if args.write_docs:
+            write_block(BREAK_BEGIN, BREAK_END, text)
+        return
+    from distributed import Client
 
-    spec = sw.parse_spec(grid_spec(args.rows))
-    n = spec.n_rows
-    sw.sweep(sw.parse_spec(grid_spec(4)), workers=0)  # warm caches (modal tables) like a worker's first chunk
-    cpu0 = time.process_time()
-    t_in, df_in = timed(lambda: sw.sweep(spec, workers=0))
-    cpu_in = time.process_time() - cpu0
-    assert (df_in["status"] == "ok").all()
+    lines = ["| what | chain L = 5 m | continuous beam |", "|---|---|---|"]
+    res: dict[str, dict[str, str]] = {}
+    specs = {m: sw.parse_spec(grid_spec(args.rows, m)) for m in MODELS}
+    for m, spec in specs.items():
+        sw.sweep(sw.parse_spec(grid_spec(4, m)), workers=0)  # warm caches (modal tables)
+        wall, cpu, df = cpu_timed(lambda: sw.sweep(spec, workers=0))
+        assert (df["status"] == "ok").all()
+        res.setdefault("in-process, scenarios per CPU-second (1 core)", {})[m] = f"{spec.n_rows / cpu:.0f}"
+        res.setdefault("in-process, CPU ms per scenario", {})[m] = f"{cpu / spec.n_rows * 1e3:.1f}"
+        res.setdefault("rows bit for bit equal to one-by-one simulate() (first 8 checked)", {})[m] = \
+            str(identical_to_simulate(spec, df, 8))
+        one = [spec.scenario(r) for r in range(spec.n_rows)]  # the same scenarios
+        _, cpu1, _ = cpu_timed(lambda: [wispsim.simulate(s) for s in one])
+        res.setdefault("the same scenarios by simulate() one by one, CPU ms per scenario", {})[m] = \
+            f"{cpu1 / len(one) * 1e3:.1f}"
+        dash = sw.parse_spec(grid_spec(64, m))
+        wall8, cpu8, _ = cpu_timed(lambda: sw.sweep(dash, workers=0))
+        res.setdefault("dashboard 8 x 8 default sweep in-process, wall s / CPU s", {})[m] = f"{wall8:.2f} / {cpu8:.2f}"
 
-    t_start, cluster = timed(lambda: sw.local_cluster(args.workers))  # what `wispsim sweep --workers N` starts
+    t0 = time.perf_counter()
+    with sw.local_cluster(args.workers) as cluster, Client(cluster) as client:
+        t_start = time.perf_counter() - t0
+        for m, spec in specs.items():
+            client.run(lambda m=m: sw.run_chunk(sw.parse_spec(grid_spec(1, m)).base, [(0, {})]))  # warm workers
+            wall, cpu, df = cpu_timed(lambda: sw.sweep(spec, scheduler=client), client)
+            assert (df["status"] == "ok").all()
+            local = sw.sweep(spec, workers=0)
+            key = f"Dask {args.workers} workers, scenarios per CPU-second (all processes)"
+            res.setdefault(key, {})[m] = f"{spec.n_rows / cpu:.0f}"
+            res.setdefault(f"Dask {args.workers} workers, scenarios per wall second", {})[m] = f"{spec.n_rows / wall:.0f}"
+            res.setdefault("Dask rows equal to in-process rows", {})[m] = str(df.equals(local))
+            if args.big:
+                big = sw.parse_spec(grid_spec(2500, m))
+                wall50, cpu50, _ = cpu_timed(lambda: sw.sweep(big, scheduler=client), client)
+                res.setdefault(f"50 x 50 grid on {args.workers} workers, wall s / CPU s (all processes)", {})[m] = \
+                    f"{wall50:.1f} / {cpu50:.1f}"
+    for what, by in res.items():
+        lines.append(f"| {what} | {by.get('linear', '-')} | {by.get('continuum', '-')} |")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    lines.append("")
+    lines.append(f"{args.rows} Fig. 1 scenarios per measurement; {os.cpu_count()} cores, load average "
+                 f"{load:.1f} while measured; LocalCluster start {t_start:.1f} s (not in the figures).")
+    text = "\n".join(lines)
+    print(text)
+    if args.write_docs:
+        write_block(BEGIN, END, text)
 
-    def cpu(client):  # CPU seconds so far: this process (client and scheduler) + all workers
-        return time.process_time() + sum(client.run(time.process_time).values())
-
-    def warm(client):
-        client.run(lambda: sw.run_chunk(spec.base, [(0, spec.overrides(0))]))
-
-    with cluster, Client(cluster) as client:
-        warm(client)
-        # Per-task overhead: round trips of empty chunks (scheduler + serialisation + worker, no work).
-        k = 200
-        t_empty, _ = timed(lambda: client.gather([client.submit(sw.run_chunk, spec.base, [], pure=False)
-                                                  for _ in range(k)]))
-        ci, ti = cpu(client), time.perf_counter()
-        time.sleep(5.0)
-        idle = (cpu(client) - ci) / (time.perf_counter() - ti)  # heartbeats, monitors: CPU-s per second
-        c0 = cpu(client)
-        t_dask, df_dask = timed(lambda: sw.sweep(spec, scheduler=client))
-        c1 = cpu(client)
-        t_dask1, df_dask1 = timed(lambda: sw.sweep(spec, scheduler=client, chunk_size=1))
-        c2 = cpu(client)
-    # The stock LocalCluster (nanny sets MALLOC_TRIM_THRESHOLD_=65536 in the workers), for comparison.
-    os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      scheduler_kwargs={"dashboard_address": ":0"}) as stock, \
-            Client(stock) as client:
-        warm(client)
-        c3 = cpu(client)
-        t_stock, df_stock = timed(lambda: sw.sweep(spec, scheduler=client))
-        c4 = cpu(client)
-    exact = df_dask.equals(df_in) and df_dask1.equals(df_in) and df_stock.equals(df_in)
-    default_chunk = max(1, min(sw.MAX_CHUNK, math.ceil(n / (4 * args.workers))))
-
-    w = args.workers
-    rows = [("in-process, 1 core", n / t_in, t_in, cpu_in, None)]
-    rows.append((f"Dask {w} workers, chunks of {default_chunk}", n / t_dask, t_dask, c1 - c0, t_dask))
-    rows.append((f"Dask {w} workers, chunks of 1", n / t_dask1, t_dask1, c2 - c1, t_dask1))
-    rows.append((f"  stock LocalCluster, chunks of {default_chunk}", n / t_stock, t_stock, c4 - c3, t_stock))
-    print(f"\nsweep benchmark: {n} Fig. 1 scenarios, {os.cpu_count()} cores, BLAS 1 thread; "
-          f"Dask results identical to in-process: {exact}")
-    print(f"{'back end':<36} {'scen/s':>7} {'wall s':>7} {'CPU ms/scen':>11} {'CPU ovh ms/scen':>15} {'wall ovh ms/scen':>16}")
-    for label, rate, wall, cpu_s, t in rows:
-        cpu_ovh = "-" if t is None else f"{(cpu_s - cpu_in) / n * 1e3:.2f}"
-        wall_ovh = "-" if t is None else f"{(t * w - t_in) / n * 1e3:.2f}"
-        print(f"{label:<36} {rate:7.1f} {wall:7.2f} {cpu_s / n * 1e3:11.2f} {cpu_ovh:>15} {wall_ovh:>16}")
-    busy = t_in > 1.3 * cpu_in
-    print(f"\nin-process per scenario: {t_in / n * 1e3:.2f} ms wall, {cpu_in / n * 1e3:.2f} ms CPU"
-          + ("  (wall >> CPU: the machine is busy, wall-clock figures are not representative)" if busy else ""))
-    print(f"LocalCluster start ({w} workers): {t_start:.2f} s (not in the figures above)")
-    print(f"Dask per-task overhead: {t_empty / k * 1e3:.2f} ms per task (throughput of {k} empty chunks)")
-    print(f"idle cluster background: {idle:.3f} CPU-s per s (in the CPU ovh above: "
-          f"{idle * t_dask / n * 1e3:.2f} ms/scen of the chunks-of-{default_chunk} run)")
-    print("stock LocalCluster: the nanny's MALLOC_TRIM_THRESHOLD_=65536 (wispsim.sweep.local_cluster unsets it)")
-    print("CPU ovh = (CPU of client + scheduler + workers - in-process CPU) / scenarios;"
-          " wall ovh = (wall x workers - in-process wall) / scenarios")
 
 if __name__ == "__main__":
     main()

@@ -30,14 +30,14 @@ def rows():
         for profile in ("paper", "smooth"):
             for rate in (1.0, 2.0):
                 sc = build_scenario(base, {"model": model, "deployment.profile": profile, "spin.rate_deg_s": rate})
-                t = time.perf_counter()
+                t = time.process_time()
                 res = wispsim.limit(sc, "deployment.duration_s", BETWEEN, REQUIRE)
-                yield model, profile, rate, res, time.perf_counter() - t
+                yield model, profile, rate, res, time.process_time() - t
 
 
 def table() -> str:
     out = ["| model | profile | spin deg/s | status | shortest safe duration s | first unsafe s | peak M at the limit N m "
-           "| fails beyond by | runs | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
+           "| fails beyond by | runs | CPU s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for model, profile, rate, res, wall in rows():
         name = "chain L = 5 m" if model == "linear" else "continuous beam"
         if res.status == "limit":
