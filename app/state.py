@@ -263,6 +263,8 @@ class AppState(param.Parameterized):
     # ---- scenario, in UI units (bounds come from the core's FIELDS via the widgets) ------------
     preset = param.Selector(default="fig1", objects=list(PRESET_NAMES) + ["custom"],
                             doc="The preset the scenario started from (custom: uploaded / library / URL).")
+    model = param.Selector(default="linear", objects=["linear", "continuum", "nonlinear"],
+                           doc="linear: the paper's chain; continuum: the continuous beam (docs/model.md).")
     spin_kind = param.Selector(default="constant", objects=["constant", "spinup", "table"])
     omega1_deg_s = param.Number(default=1.0)
     omega2_deg_s = param.Number(default=0.0)
@@ -289,8 +291,6 @@ class AppState(param.Parameterized):
     youngs_modulus_GPa = param.Number(default=196.491)
     EI_Nm2 = param.Number(default=None, allow_None=True)
     EJ_Nm2 = param.Number(default=None, allow_None=True)
-    model = param.Selector(default="linear", objects=["linear", "continuum", "nonlinear"],
-                           doc="linear: the paper's chain; continuum: the continuous beam (docs/model.md).")
     allowable_root_moment_Nm = param.Number(default=135.0)
 
     # ---- run state / outputs -----------------------------------------------------------------
@@ -308,6 +308,9 @@ class AppState(param.Parameterized):
     nonlinear_result = param.ClassSelector(class_=wispsim.Result, default=None)
     nonlinear_message = param.String(default="")
     nonlinear_running = param.Boolean(default=False)
+    overlay_beam = param.Boolean(default=False, doc="Overlay the continuous beam on a chain run's plots.")
+    beam_result = param.ClassSelector(class_=wispsim.Result, default=None,
+                                      doc="The continuous beam on the shown chain run's scenario (overlay).")
     pinned = param.List(default=[], doc="Pinned runs: dicts with label and arrays t, M, tip_x, tip_y, length.")
     cursor = param.Integer(default=0, doc="Output index shown by the 3D view and the time cursor.")
     exaggeration = param.Number(default=10.0, bounds=(1.0, 1000.0))
@@ -325,6 +328,7 @@ class AppState(param.Parameterized):
         self.load_scenario(wispsim.preset("fig1"), preset="fig1", run=False)
         self.param.watch(self._on_widget_change, list(SCENARIO_PARAMS))
         self.param.watch(self._on_preset, ["preset"])
+        self.param.watch(lambda e: param.parameterized.async_executor(self.update_beam), ["overlay_beam"])
 
     # ---- loading -----------------------------------------------------------------------------
     def _ui_values(self, scn: Scenario) -> dict:
@@ -338,9 +342,6 @@ class AppState(param.Parameterized):
         return vals
 
     def load_scenario(self, scn: Scenario, preset: str = "custom", run: bool = True, message: str = ""):
-    overlay_beam = param.Boolean(default=False, doc="Overlay the continuous beam on a chain run's plots.")
-    beam_result = param.ClassSelector(class_=wispsim.Result, default=None,
-                                      doc="The continuous beam on the shown chain run's scenario (overlay).")
         """Show ``scn`` in the widgets (no half-applied state: ``scn`` is already validated)."""
         vals = self._ui_values(scn)
         self._suspend += 1
@@ -354,7 +355,6 @@ class AppState(param.Parameterized):
         finally:
             self._suspend -= 1
         self.message, self.message_kind = (message, "info") if message else ("", "info")
-        self.param.watch(lambda e: param.parameterized.async_executor(self.update_beam), ["overlay_beam"])
         if run:
             self.request_run()
 
@@ -434,6 +434,8 @@ class AppState(param.Parameterized):
             self._finish(gen, scn, run)
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
             self._fail(gen, exc)
+            return
+        self._publish_beam(gen, self._beam_run(scn) if self._beam_wanted(scn) else None)
 
     async def run(self):
         """Validate, then stream the solver's windows from a worker thread; drop superseded runs."""
@@ -462,10 +464,10 @@ class AppState(param.Parameterized):
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
             with self.publish():
                 self._fail(gen, exc)
+            return
+        await self.update_beam()  # after the chain's numbers are out: the overlay never delays them
 
     def _begin(self):
-            return
-        self._publish_beam(gen, self._beam_run(scn) if self._beam_wanted(scn) else None)
         requested = getattr(self, "_requested_at", None) or time.perf_counter()
         try:
             scn = self.current_scenario()
@@ -490,8 +492,6 @@ class AppState(param.Parameterized):
             self.chunk = (gen, run.take(), 1.0)
         self.last_latency_s = time.perf_counter() - self._run_requested_at
         at_peak = int(np.argmin(np.abs(result.t - result.summary["peak_tip_deflection_time_s"])))
-            return
-        await self.update_beam()  # after the chain's numbers are out: the overlay never delays them
         self.param.update(scenario=scn, result=result, running=False, progress=1.0, cursor=at_peak)
 
     def _fail(self, gen, exc):
@@ -504,6 +504,36 @@ class AppState(param.Parameterized):
             text = f"Internal error in the run: {exc!r}. The previous result is still shown."
         self.param.update(running=False, progress=0.0, message=text, message_kind="danger")
         self.param.trigger("result")  # views redraw the previous good result
+
+    # ---- the continuous beam overlay -----------------------------------------------------------
+    def _beam_wanted(self, scn) -> bool:
+        return self.overlay_beam and scn is not None and scn.data["model"] == "linear"
+
+    def _beam_run(self, scn):
+        """The continuous beam on ``scn`` (a few ms), or an error text."""
+        try:
+            return wispsim.simulate(scn.with_overrides({"model": "continuum"}))
+        except (wispsim.SimulationError, ScenarioError, ValueError, FloatingPointError) as exc:
+            return f"The continuous beam did not run on this scenario: {exc}"
+
+    def _publish_beam(self, gen, res):
+        if gen != self.generation:
+            return
+        if isinstance(res, str):
+            self.param.update(beam_result=None, message=res, message_kind="warning")
+        else:
+            self.beam_result = res
+
+    async def update_beam(self):
+        """Run the continuous beam for the overlay on the shown chain run (or clear the overlay).
+        The previous beam curves stay drawn until the new ones replace them."""
+        scn, gen = self.scenario, self.generation
+        if not self._beam_wanted(scn):
+            self.beam_result = None
+            return
+        res = await asyncio.to_thread(self._beam_run, scn)
+        with self.publish():
+            self._publish_beam(gen, res)
 
     async def check_nonlinear(self):
         """Run the current scenario with the nonlinear model and publish it for overlay."""
@@ -531,34 +561,6 @@ class AppState(param.Parameterized):
             s, lin = res.summary, self.result.summary if self.result is not None else None
             msg = f"nonlinear: peak M {s['peak_root_moment_Nm']:.4g} N·m, peak tip {s['peak_tip_deflection_m']:.4g} m"
             if lin:
-    # ---- the continuous beam overlay -----------------------------------------------------------
-    def _beam_wanted(self, scn) -> bool:
-        return self.overlay_beam and scn is not None and scn.data["model"] == "linear"
-
-    def _beam_run(self, scn):
-        """The continuous beam on ``scn`` (a few ms), or an error text."""
-        try:
-            return wispsim.simulate(scn.with_overrides({"model": "continuum"}))
-        except (wispsim.SimulationError, ScenarioError, ValueError, FloatingPointError) as exc:
-            return f"The continuous beam did not run on this scenario: {exc}"
-
-    def _publish_beam(self, gen, res):
-        if gen != self.generation:
-            return
-        if isinstance(res, str):
-            self.param.update(beam_result=None, message=res, message_kind="warning")
-        else:
-            self.beam_result = res
-
-    async def update_beam(self):
-        """Run the continuous beam for the overlay on the shown chain run (or clear the overlay).
-        The previous beam curves stay drawn until the new ones replace them."""
-        scn, gen = self.scenario, self.generation
-        if not self._beam_wanted(scn):
-            self.beam_result = None
-            return
-        self._publish_beam(gen, await asyncio.to_thread(self._beam_run, scn))
-
                 msg += (f" (linear: {lin['peak_root_moment_Nm']:.4g} N·m, "
                         f"{lin['peak_tip_deflection_m']:.4g} m)")
         if gen != self.generation:
