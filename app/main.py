@@ -27,6 +27,7 @@ import wispsim  # noqa: E402
 from wispsim.library import LibraryStore, default_path  # noqa: E402
 from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
+import limits_view  # noqa: E402
 import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
@@ -270,6 +271,13 @@ def _sweep_tab(state: AppState, select_single_run):
         return pn.pane.Markdown(f"### The sweep view failed to start\n`{exc!r}`")
 
 
+def _limits_card(state: AppState):
+    def on_load(scenario):
+        state.load_scenario(scenario, preset="custom", run=True, message=f"Loaded from the limits: {scenario.data['name']}")
+
+    return limits_view.limits_panel(lambda: state.scenario, on_load)
+
+
 def _own_scroll(tab):
     return pn.Column(tab, sizing_mode="stretch_width", margin=0, styles={"overflow-x": "auto"})
 
@@ -509,6 +517,7 @@ def create_app():
                                            styles={"flex": "42 1 330px", "min-width": "0"})),
         lambda: single.extend([pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width",
                                       styles={"flex-wrap": "wrap"}), nl_msg, status]),
+        lambda: single.append(_limits_card(state)),
         lambda: sidebar.extend(side[3:]),  # below the fold
     ])
     on_message()
