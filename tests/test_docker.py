@@ -633,7 +633,7 @@ def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(imag
     finally:
         for s in sockets:
             s.close()
-        _docker("rm", "-f", first, second, check=False)
+        _docker("rm", "-f", "-v", first, second, check=False)
         _docker("volume", "rm", vol, check=False)
 
 
@@ -650,7 +650,7 @@ def test_invalid_setting_exits_non_zero_with_its_message_in_the_logs(image, env,
         logs = _docker("logs", name)
         assert message in logs.stdout + logs.stderr
     finally:
-        _docker("rm", "-f", name, check=False)
+        _docker("rm", "-f", "-v", name, check=False)
 
 
 @pytest.mark.docker
@@ -666,7 +666,7 @@ def test_sign_in_in_the_container(image, tmp_path):
                        "-e", "WISPSIM_COOKIE_SECRET=" + "c" * 40)  # healthy: the health check needs no sign-in
         check_basic_sign_in(port, "ada", "a long password", f"http://127.0.0.1:{port}")
     finally:
-        _docker("rm", "-f", name, check=False)
+        _docker("rm", "-f", "-v", name, check=False)
 
 
 def _compose_commands() -> list[str]:
