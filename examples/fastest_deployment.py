@@ -5,7 +5,9 @@ profile, with the chain (L = 5 m) and the continuous beam.
     .venv/bin/python examples/fastest_deployment.py [--write-docs]
 
 Each answer is ``wispsim.limit`` over 50..1500 s (a 21-value scan, 72.5 s apart, then bisection to
-0.5 % of the range, 7.25 s). ``--write-docs`` puts the table into docs/sweeps.md ("Limits").
+0.5 % of the range, 7.25 s); then direct runs at 1 s steps around the chain's smooth-profile limit at
+1 deg/s show how the sampled peak ripples near it. ``--write-docs`` puts both tables into
+docs/sweeps.md ("Limits").
 """
 
 from __future__ import annotations
@@ -50,19 +52,45 @@ def table() -> str:
     return "\n".join(out)
 
 
+RIPPLE_BEGIN, RIPPLE_END = "<!-- fastest_deployment_ripple:begin -->", "<!-- fastest_deployment_ripple:end -->"
+
+
+def ripple(around: float, profile: str = "smooth", rate: float = 1.0, half_width: int = 8) -> str:
+    """Peak M by direct runs at 1 s steps of deployment.duration_s around a limit (the chain)."""
+    from wispsim.sweep.run import model_summary
+
+    base = build_scenario(wispsim.preset("fig1").to_dict(), {"deployment.profile": profile, "spin.rate_deg_s": rate})
+    out = ["| deployment.duration_s | peak M N m (1 s outputs) | at t s | meets M <= 135 | peak M N m (0.1 s outputs) |",
+           "|---|---|---|---|---|"]
+    for d in range(int(around) - half_width, int(around) + half_width + 1):
+        s = model_summary(build_scenario(base.to_dict(), {"deployment.duration_s": float(d)}))
+        fine = model_summary(build_scenario(base.to_dict(), {"deployment.duration_s": float(d), "output.dt_s": 0.1}))
+        out.append(f"| {d} | {s['peak_root_moment_Nm']:.2f} | {s['peak_root_moment_time_s']:g} | "
+                   f"{'yes' if s['peak_root_moment_Nm'] <= 135 else 'no'} | {fine['peak_root_moment_Nm']:.2f} |")
+    return "\n".join(out)
+
+
+def replace_block(doc: str, begin: str, end: str, text: str) -> str:
+    new, n = re.subn(re.escape(begin) + ".*?" + re.escape(end), lambda _: f"{begin}\n{text}\n{end}", doc, flags=re.S)
+    if n != 1:
+        raise SystemExit(f"{DOC}: no {begin} ... {end} block to replace")
+    return new
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write-docs", action="store_true", help="replace the table in docs/sweeps.md")
     args = ap.parse_args()
     text = table()
     print(text)
+    chain_smooth_1 = wispsim.limit(build_scenario(wispsim.preset("fig1").to_dict(),
+                                                  {"deployment.profile": "smooth", "spin.rate_deg_s": 1.0}),
+                                   "deployment.duration_s", BETWEEN, REQUIRE)
+    near = ripple(chain_smooth_1.limit)
+    print(near)
     if args.write_docs:
-        doc = DOC.read_text(encoding="utf-8")
-        block = f"{BEGIN}\n{text}\n{END}"
-        new, n = re.subn(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, doc, flags=re.S)
-        if n != 1:
-            raise SystemExit(f"{DOC}: no {BEGIN} ... {END} block to replace")
-        DOC.write_text(new, encoding="utf-8")
+        doc = replace_block(DOC.read_text(encoding="utf-8"), BEGIN, END, text)
+        DOC.write_text(replace_block(doc, RIPPLE_BEGIN, RIPPLE_END, near), encoding="utf-8")
         print(f"-> {DOC}")
 
 
