@@ -1,4 +1,4 @@
-"""Command line: ``wispsim run | scenario | modes | figures | sweep | limit`` (also ``python -m wispsim``).
+"""Command line: ``wispsim run | scenario | modes | figures | sweep | limit | library | add-user`` (also ``python -m wispsim``).
 
 User errors (bad scenario, bad option) print one line naming the field and exit with status 2.
 """
