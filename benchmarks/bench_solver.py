@@ -116,6 +116,7 @@ def main():
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
     report["frontier"], report["frontier_converged"] = frontier(args.quick)
+    report["frontier_load"] = os.getloadavg()[0]
 
     f = report["fig1"]
     print("Fig. 1 (extrusion 15->150 m, 1387 s + 600 s hold, L = 5 m, nu = 4, 1 s output)")
@@ -190,7 +191,8 @@ def frontier_section(report) -> list[str]:
            "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`), warm, best of N, in one run. Error of "
            f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
            f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
-           "A chain run through `wispsim.simulate` also runs the beam once for its `discretization_error`.", "",
+           "A chain run through `wispsim.simulate` also runs the beam once for its `discretization_error`. "
+           f"Load average at the end of these runs: {report['frontier_load']:.1f} on {os.cpu_count()} cores.", "",
            "| model | setting | time (ms) | peak y1 error | peak M error |", "|---|---|---|---|---|"]
     out += [f"| {r['model']} | {r['setting']} | {r['ms']:.2f} | {100 * r['error_y1']:+.3f} % | {100 * r['error_M']:+.3f} % |"
             for r in rows]
