@@ -16,6 +16,7 @@ import sys
 import urllib.parse
 
 import panel as pn
+import panel.io.resources as panel_resources
 import param
 from panel.io.state import set_curdoc
 
@@ -39,6 +40,9 @@ log = logging.getLogger("wispsim.app")
 # design's base stylesheet and attaches it on each one's first update, a page-wide style
 # recalculation that made the first slider move after opening the page ~1 s slower
 pn.extension("tabulator", notifications=False, design="native")
+# Panel 1.9.4 sends MathJax (1.8 MB of script to download and compile at every page open) to any
+# page with an HTML pane; these panes never typeset maths (their ``disable_math`` is on)
+panel_resources._panel_use_mathjax = lambda roots: False
 
 ASSETS = HERE.parent / "assets"
 CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
