@@ -21,7 +21,7 @@ serve: venv
 
 # Browser tests run in their own pytest process (Playwright's sync API and asyncio tests don't mix).
 test: venv
-	$(BIN)/python -m pytest -m "not browser" -q -n 2 --dist loadgroup  # tests marked xdist_group share a worker
+	$(BIN)/python -m pytest -m "not browser" -q -n 2
 	$(BIN)/python -m pytest -m browser -q -p no:randomly
 
 # Mutation score of the physics modules (about an hour per module group; docs/testing.md).

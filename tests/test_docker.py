@@ -568,7 +568,6 @@ def _ws_open(port: int, origin: str, token: str) -> tuple[int, socket.socket]:
 
 
 @pytest.mark.docker
-@pytest.mark.xdist_group("docker")  # one worker (make test: --dist loadgroup): one build, one container at a time
 def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(image, tmp_path):
     from wispsim import preset
     from wispsim.library import LibraryStore
@@ -639,7 +638,6 @@ def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(imag
 
 
 @pytest.mark.docker
-@pytest.mark.xdist_group("docker")
 @pytest.mark.parametrize("env, message", [
     (["-e", "WISPSIM_PORT=abc"], "WISPSIM_PORT must be a whole number, got 'abc'"),
     (["-e", "WISPSIM_AUTH=basic"], "WISPSIM_AUTH=basic needs WISPSIM_COOKIE_SECRET"),
@@ -656,7 +654,6 @@ def test_invalid_setting_exits_non_zero_with_its_message_in_the_logs(image, env,
 
 
 @pytest.mark.docker
-@pytest.mark.xdist_group("docker")
 def test_sign_in_in_the_container(image, tmp_path):
     from signin import check_basic_sign_in
     from wispsim.users import add_user
@@ -677,7 +674,6 @@ def _compose_commands() -> list[str]:
 
 
 @pytest.mark.docker
-@pytest.mark.xdist_group("docker")
 @pytest.mark.parametrize("compose", _compose_commands())
 def test_compose_sweeps_profile_runs_a_sweep_on_the_workers(image, compose, tmp_path):
     cmd = compose.split()
