@@ -291,10 +291,11 @@ def _own_scroll(tab):
 # in parts, and the loop answers others in between.
 
 def _in_turns(steps):
-    """Run ``steps`` one per turn of the server's event loop once the browser has the session's
-    first part (Panel's onload; a change made before the browser pulled the document reaches it as a
-    patch to models it does not have yet); all at once where there is no server session (a test
-    building the app)."""
+    """Run ``steps`` one per turn of the server's event loop right after the session's first part,
+    while the browser loads the page's scripts (it pulls the document with whatever is built by
+    then, and drops the patches sent before, which that document includes); all at once where
+    there is no server session (a test building the app). After Panel's onload instead, a page
+    opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py)."""
     doc = pn.state.curdoc
     if doc is None or doc.session_context is None:
         for step in steps:
@@ -308,7 +309,7 @@ def _in_turns(steps):
         if pending:
             doc.add_next_tick_callback(next_step)
 
-    pn.state.onload(next_step)
+    doc.add_next_tick_callback(next_step)
 
 
 def _build_on_first_view(tabs: pn.Tabs, builders: dict):

@@ -159,6 +159,7 @@ def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> 
     lt = _load_test_module()
     lt.import_panel_models()
     lt.import_app_models(ROOT / "app")
+    lt.drop_patches_before_pull()
     stats = [lt.SessionStats(i) for i in range(2)]
     drivers = [lt.SessionDriver(st, url, max_updates=1000, update_timeout=60, think_s=1.0) for st in stats]
     for d in drivers:
@@ -363,7 +364,9 @@ def write_docs(report):
     lines += ["", "How the page open was made shorter (app/main.py, app/state.py, app/views.py): the Library and "
               "Sweep tabs are built the first time they are shown; a paper preset as shipped is solved once per "
               "server process and then answered from memory (the solver is deterministic); the plot lines carry "
-              "no selection and mute glyph copies (nothing is selected or muted); and the session is built in "
+              "no selection and mute glyph copies (nothing is selected or muted); the page does not load MathJax "
+              "(1.8 MB of script; Panel adds it for any HTML pane, and these never typeset maths); and the "
+              "session is built in "
               "parts, one per turn of the server's event loop (the sidebar's top and the summary first, then the "
               "plots, the 3D view, the buttons, the rest of the sidebar), so that other sessions' requests are "
               "answered in between: Bokeh builds a session's models on the event loop, and the longest of these "

@@ -187,6 +187,29 @@ def import_panel_models() -> None:
             pass
 
 
+def drop_patches_before_pull() -> None:
+    """Make bokeh.client treat the server's patches as BokehJS does: those that arrive before the
+    session's document was pulled are dropped (the pulled document already includes them). The app
+    builds a page in parts right after the session is made; bokeh.client would apply those early
+    patches to its still empty document and fail on the unknown models."""
+    from bokeh.client.session import ClientSession
+
+    if getattr(ClientSession, "_wispsim_browser_like", False):
+        return
+    pull, handle_patch = ClientSession.pull, ClientSession._handle_patch
+
+    def pulled(self):
+        pull(self)
+        self._pulled = True
+
+    def patch_if_pulled(self, message):
+        if getattr(self, "_pulled", False):
+            handle_patch(self, message)
+
+    ClientSession.pull, ClientSession._handle_patch = pulled, patch_if_pulled
+    ClientSession._wispsim_browser_like = True
+
+
 def import_app_models(app: Path) -> None:
     """...and the app's own component (the 3D view, app/beam3d.py), as a browser loads its JS.
     Panel names its model after the class and a per-process count, so it is imported once, by the
@@ -466,6 +489,7 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
     assert 1 <= sessions <= 200 and 0 < duration <= 3600 and 1 <= max_updates <= 100_000 and 1 <= rounds <= 10
     import_panel_models()
     import_app_models(Path(app).resolve())
+    drop_patches_before_pull()
     workdir = Path(tempfile.mkdtemp(prefix="wispsim-load-"))
     server = Server(free_port(), check_ms, lifetime_ms, num_threads, workdir, app=Path(app).resolve(),
                     num_procs=num_procs)
@@ -571,7 +595,7 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "run is in the table, and slows every figure: compare the rows, not machines).", "",
         "| server processes | update latency p50 / p95 / max | updates/s | errors | session open p50 | "
         "server CPU (cores busy) | server RSS, peak | machine load |",
-        "|---|---|---|---|---|---|---|---|", *rows, "",
+        "|---|---|---|---|---|---|---|---|", *rows, "", *_summary_lines(reports),
         "- One process runs every session's Python (building pages, validating, serialising updates) on one "
         "event loop, and the solver in threads that share its interpreter lock: it uses at most about one "
         "core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
@@ -591,6 +615,24 @@ def capacity_section(reports: list[dict], command: str) -> str:
     ])
 
 
+def _summary_lines(reports: list[dict]) -> list[str]:
+    by = {}
+    for r in reports:
+        by.setdefault(r["num_procs"], []).append(r)
+    lines = []
+    if len(by) > 1:
+        lines.append("Medians over the runs of each count: " + "; ".join(
+            f"{n} process{'es' if n > 1 else ''}: p50 {statistics.median(r['latency_p50_s'] for r in rs):.2f} s, "
+            f"p95 {statistics.median(r['latency_p95_s'] for r in rs):.2f} s, "
+            f"{statistics.median(r['throughput_updates_per_s'] for r in rs):.2f} updates/s"
+            for n, rs in sorted(by.items())) + ".")
+    errors = [(r["num_procs"], e) for r in reports for e in r.get("error_messages", [])]
+    if errors:
+        lines.append(f"Errors: {len(errors)} of {sum(r['updates'] for r in reports)} updates, "
+                     + "; ".join(f"{e} ({n} process{'es' if n > 1 else ''})" for n, e in errors[:5]) + ".")
+    return lines + [""] if lines else []
+
+
 def write_docs(reports: list[dict], command: str) -> None:
     """Replace (or append) the section in docs/docker.md; the rest of the file is left as it is."""
     text = DOCS.read_text(encoding="utf-8")
@@ -598,7 +640,7 @@ def write_docs(reports: list[dict], command: str) -> None:
     if SECTION in text:
         head, _, rest = text.partition(SECTION)
         nxt = rest.find("\n## ")
-        text = head + section + (rest[nxt + 1:] if nxt >= 0 else "")
+        text = head + section + ("\n" + rest[nxt + 1:] if nxt >= 0 else "")
     else:
         text = text.rstrip("\n") + "\n\n" + section
     DOCS.write_text(text, encoding="utf-8")
@@ -633,7 +675,11 @@ def main(argv=None) -> int:
     if a.json:
         a.json.write_text(json.dumps(reports[0] if len(reports) == 1 else reports, indent=2))
     if a.write_docs:
-        write_docs(reports, " ".join(["python benchmarks/load_test.py", *(argv if argv is not None else sys.argv[1:])]))
+        args = argv if argv is not None else sys.argv[1:]
+        if "--json" in args:  # where this run kept its JSON is no part of the docs
+            i = args.index("--json")
+            args = args[:i] + args[i + 2:]
+        write_docs(reports, " ".join(["python benchmarks/load_test.py", *args]))
     return 0 if all(r.get("errors") == 0 for r in reports) else 1
 
 

@@ -77,6 +77,7 @@ def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
     lt = _load_test_module()
     lt.import_panel_models()
     lt.import_app_models(ROOT / "app")
+    lt.drop_patches_before_pull()
     port = _free_port()
     bin_dir = Path(sys.executable).parent
     env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", WISPSIM_PROCS="2",
