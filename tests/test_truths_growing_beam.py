@@ -164,7 +164,7 @@ def test_quasistatic_coriolis_deflection():
 def test_fixed_length_spinup_matches_the_spinning_beam_fe():
     """Fig. 4 (Eq. 33 spin-up of the 150 m boom, 5 % damping) against tests/truths/continuum.py."""
     r = gb.simulate(gb.Spin((0.125 / 57.3, 0.0, 0.0), 300.0), gb.fixed_length(150.0), 600.0,
-                    h=3.75, dt=0.25)
+                    h=3.75, dt=0.1)
     ref = cm.fig4_reference(n_elements=40, n_modes=12, dt=1.0)
     peak = np.max(np.abs(ref["tip_y"]))
     assert np.max(np.abs(r["y1"] - ref["tip_y"])) < 3e-5 * peak
@@ -188,3 +188,73 @@ def test_frequencies_with_spin_along_the_boom_split_by_gyroscopic_coupling():
     f = gb.spinning_frequencies(60.0, (0.0, 0.0, w3), h=2.5, count=2)
     w0 = cm.cantilever_frequencies(EI, RHO, 60.0, 1, n_elements=24)[0]
     np.testing.assert_allclose(f, [w0 - w3, w0 + w3], rtol=1e-7)
+
+
+# ---------------------------------------------------------------- deployment: the truth converged
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["fig1", "fig2"])
+def test_deployment_converges_in_mesh_and_step(case, truth):
+    """Peaks at the reference (h = 2.5 m, dt = 0.2 s) against twice the element length, twice
+    the step, and damping in the 2 lowest modes only (the models' meaning) instead of all FE
+    modes: < 0.1 %; the inertia moment equals EI y''(0) plus the damping forces' moment."""
+    ref = truth(case)
+    p = gb.peaks(ref)
+    for coarse in (gb.peaks(truth(case, h=5.0)), gb.peaks(truth(case, dt=0.4)),
+                   gb.peaks(truth(case, damped_modes=2))):
+        for k in ("y1", "M"):
+            assert coarse[k] == pytest.approx(p[k], rel=1e-3)
+    np.testing.assert_allclose(ref["M1"], ref["M1_elastic"] + ref["M1_damping"], atol=1e-3 * p["M"])
+    assert np.all(ref["x1"] == 0.0)
+    # Coriolis sign: extrusion deflects towards +b2, retraction towards -b2 (omega along +b1)
+    during = ref["t"] < gb.paper_deployment(150.0, 15.0).t_end
+    sign = 1.0 if case == "fig1" else -1.0
+    assert sign * ref["y1"][during][np.argmax(np.abs(ref["y1"][during]))] > 0
+
+
+def _chain_peaks(case, link, zeta):
+    import wispsim
+    from wispsim.presets import PRESETS
+
+    d = copy.deepcopy(PRESETS[case])
+    d["chain"]["link_length_m"] = link
+    d["chain"]["damping_ratio"] = zeta
+    r = wispsim.simulate(d)
+    return float(np.max(np.abs(r.tip_y))), float(np.max(r.root_moment))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["fig1", "fig2"])
+def test_paper_chain_extrapolated_to_zero_link_length_meets_the_truth(case, truth):
+    """The paper's chain (nu = 4) at L = 1, 0.5, 0.25 m, extrapolated to L -> 0: Richardson on
+    its O(L) error from the two finest links, 2 P(0.25) - P(0.5); its uncertainty is taken as the
+    distance to the three-point (quadratic in L) extrapolation.  The limit must meet the truth
+    within 0.5 % plus that uncertainty (the chain keeps 2 modes per plane, the truth all)."""
+    links = np.array([1.0, 0.5, 0.25])
+    pk = np.array([_chain_peaks(case, L, 0.05) for L in links])
+    p = gb.peaks(truth(case))
+    for j, key in enumerate(("y1", "M")):
+        lin = 2 * pk[2, j] - pk[1, j]
+        quad = np.polyval(np.polyfit(links, pk[:, j], 2), 0.0)
+        unc = abs(lin - quad)
+        assert abs(lin / p[key] - 1) < 5e-3 + unc / p[key], (key, pk[:, j], lin, quad, p[key])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["fig1", "fig2"])
+def test_continuous_beam_model_meets_the_truth(case, truth):
+    """The continuum model (nu = 4) within 1 % of the truth on the peaks |y1| and M, zeta = 0.05."""
+    import wispsim
+    from wispsim.presets import PRESETS
+
+    d = copy.deepcopy(PRESETS[case])
+    d["model"] = "continuum"
+    try:
+        scenario = wispsim.Scenario.from_dict(d)
+    except wispsim.ScenarioError as e:
+        if e.field == "model" and "continuum" in str(e):
+            pytest.skip("the scenario validator does not know the model 'continuum' yet")
+        raise
+    r = wispsim.simulate(scenario)
+    p = gb.peaks(truth(case))
+    assert float(np.max(np.abs(r.tip_y))) == pytest.approx(p["y1"], rel=0.01)
+    assert float(np.max(r.root_moment)) == pytest.approx(p["M"], rel=0.01)

@@ -92,13 +92,19 @@ M2 = -EI x_zz(0) - int z f_d,x: ``M1_elastic`` (EI y'' at the exit from the root
 converges O(h^2)) plus ``M1_damping`` must equal ``M1`` on a fine mesh (tested).
 
 Time integration: generalised-alpha (Chung & Hulbert 1993; second order, unconditionally
-stable, high-frequency spectral radius rho_inf = 0.5 by default) with steps ending on every
-remeshing event, found from the closed-form length l(t), and on every jump of the inputs, where
-the acceleration is re-solved from the equations of motion; outputs use the acceleration
-re-solved from the equations at the output time.  Tried first and rejected: scipy's Radau (on
-the short stiff beam of the first seconds its error control needed ~300 000 right-hand sides
-for Fig. 1 at h = 5 m), and the trapezoidal rule (rho_inf = 1: the stiff FE modes excited by the
-abrupt start never decay numerically and, at h = 1.25 m, doubled the inertia moment's peak).
+stable for constant coefficients) with high-frequency spectral radius rho_inf = 0 by default,
+steps ending on every remeshing event, found from the closed-form length l(t), and on every jump
+of the inputs, where the acceleration is re-solved from the equations of motion; outputs use the
+acceleration re-solved from the equations at the output time.  Why rho_inf = 0: the stiff
+root-element modes change frequency 4x within a segment (h_r from h to 2h), and with weaker
+numerical dissipation the time-varying scheme let them grow: rho_inf = 0.5 gave a burst of
++-1.2 N m in the inertia moment at t ~ 350 s of Fig. 1 at h = 2.5 m and an unbounded growth from
+t ~ 700 s at h = 1.25 m; rho_inf = 0 shows neither, and changes the peaks by < 0.02 %.  Also
+tried and rejected: scipy's Radau (on the short stiff beam of the first seconds its error control
+needed ~300 000 right-hand sides for Fig. 1 at h = 5 m) and the trapezoidal rule (rho_inf = 1:
+the stiff modes excited by the abrupt start never decay and, at h = 1.25 m, doubled the inertia
+moment's peak).  Reference resolution: h = 2.5 m, dt = 0.2 s, shown converged against h = 5 m
+and dt = 0.4 s (tests/test_truths_growing_beam.py).
 """
 
 from __future__ import annotations
@@ -560,7 +566,7 @@ def _remesh_times(dep, h, m, growing):
 def simulate(spin: Spin, dep: Deployment, t_end: float, h: float = 2.5, zeta: float = 0.05,
              damped_modes: int | None = None, initial: str = "rest", r: float = 0.0,
              rho: float = WISP_RHO, EI: float | None = None, dt: float = 0.2, dt_out: float = 1.0,
-             rho_inf: float = 0.5, cheb_points: int = 16) -> dict:
+             rho_inf: float = 0.0, cheb_points: int = 16) -> dict:
     """Response of the growing/shrinking beam from t = 0 to ``t_end``, sampled every ``dt_out``.
 
     ``h``: regular element length (the root element's length stays in [h, 2h]).
