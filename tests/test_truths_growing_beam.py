@@ -23,7 +23,7 @@ except ImportError:  # tests is a package
 EI, RHO = gb.wisp_EI(), gb.WISP_RHO
 # Reference resolution of the truth for the model comparisons (converged: see
 # test_deployment_converges_in_mesh_and_step).
-REF = {"h": 2.5, "dt": 0.2}
+REF = {"h": 2.5, "dt": 0.1}
 
 
 @pytest.fixture(scope="module")
@@ -194,12 +194,12 @@ def test_frequencies_with_spin_along_the_boom_split_by_gyroscopic_coupling():
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["fig1", "fig2"])
 def test_deployment_converges_in_mesh_and_step(case, truth):
-    """Peaks at the reference (h = 2.5 m, dt = 0.2 s) against twice the element length, twice
+    """Peaks at the reference (h = 2.5 m, dt = 0.1 s) against twice the element length, twice
     the step, and damping in the 2 lowest modes only (the models' meaning) instead of all FE
     modes: < 0.1 %; the inertia moment equals EI y''(0) plus the damping forces' moment."""
     ref = truth(case)
     p = gb.peaks(ref)
-    for coarse in (gb.peaks(truth(case, h=5.0)), gb.peaks(truth(case, dt=0.4)),
+    for coarse in (gb.peaks(truth(case, h=5.0)), gb.peaks(truth(case, dt=0.2)),
                    gb.peaks(truth(case, damped_modes=2))):
         for k in ("y1", "M"):
             assert coarse[k] == pytest.approx(p[k], rel=1e-3)

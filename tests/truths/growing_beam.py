@@ -103,8 +103,8 @@ t ~ 700 s at h = 1.25 m; rho_inf = 0 shows neither, and changes the peaks by < 0
 tried and rejected: scipy's Radau (on the short stiff beam of the first seconds its error control
 needed ~300 000 right-hand sides for Fig. 1 at h = 5 m) and the trapezoidal rule (rho_inf = 1:
 the stiff modes excited by the abrupt start never decay and, at h = 1.25 m, doubled the inertia
-moment's peak).  Reference resolution: h = 2.5 m, dt = 0.2 s, shown converged against h = 5 m
-and dt = 0.4 s (tests/test_truths_growing_beam.py).
+moment's peak).  Reference resolution: h = 2.5 m, dt = 0.1 s, shown converged against h = 5 m
+and dt = 0.2 s (tests/test_truths_growing_beam.py; h = 1.25 m agrees too).
 """
 
 from __future__ import annotations
@@ -565,7 +565,7 @@ def _remesh_times(dep, h, m, growing):
 
 def simulate(spin: Spin, dep: Deployment, t_end: float, h: float = 2.5, zeta: float = 0.05,
              damped_modes: int | None = None, initial: str = "rest", r: float = 0.0,
-             rho: float = WISP_RHO, EI: float | None = None, dt: float = 0.2, dt_out: float = 1.0,
+             rho: float = WISP_RHO, EI: float | None = None, dt: float = 0.1, dt_out: float = 1.0,
              rho_inf: float = 0.0, cheb_points: int = 16) -> dict:
     """Response of the growing/shrinking beam from t = 0 to ``t_end``, sampled every ``dt_out``.
 
