@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
 import wispsim  # noqa: E402
-from truths import continuum  # noqa: E402
+from truths import continuum, growing_beam  # noqa: E402
 from wispsim.chain import stiffness_matrix  # noqa: E402
 from wispsim.modal import plane_modes  # noqa: E402
 from wispsim import spinning_frequencies  # noqa: E402
@@ -199,6 +199,28 @@ def chain_limit_section():
     return table(["case", "zeta", "abs x1: beam vs chain limit (m)", "abs y1 (m)", "M (N m)"], rows)
 
 
+def deployment_truth_section():
+    """Both models against the growing-mesh finite-element beam (tests/truths/growing_beam.py), a truth
+    that is neither model: the paper's deployments at zeta = 0.05 and 0.01."""
+    rows = []
+    for name in ("fig1", "fig2", "fig5", "fig6"):
+        for zeta in (0.05, 0.01):
+            truth = growing_beam.peaks(growing_beam.paper_case(name, zeta=zeta))
+            t = np.array([truth["x1"], truth["y1"], truth["M"]])
+            sc = wispsim.preset(name).with_overrides({"chain.damping_ratio": zeta})
+            b = _peaks(beam.simulate(ScenarioInputs(sc.with_overrides({"model": "continuum"}))))
+            c = _peaks(chain.simulate(ScenarioInputs(sc)))
+            cells = []
+            for i in range(3):
+                if t[i] < 1e-6 * t.max():
+                    cells.append("~0")
+                else:
+                    cells.append(f"{t[i]:.5g}: beam {100 * (b[i] / t[i] - 1):+.2f} %, chain L = 5 m "
+                                 f"{100 * (c[i] / t[i] - 1):+.1f} %")
+            rows.append([name, f"{zeta:g}"] + cells)
+    return table(["case", "zeta", "abs x1: truth (m), models vs truth", "abs y1 (m)", "M (N m)"], rows)
+
+
 def beam_convergence_section():
     """Peaks of the beam against nu, and the root moment two ways: from the inertia loads (the model,
     Eq. B9) and from the modal sum EI v''(0) plus the damping moment (Eq. B10)."""
@@ -291,6 +313,14 @@ def main():
         "finest; the +- is the difference to the extrapolation from L = 1, 0.5 m (large where the chain's peak sits "
         "on a switch jump). The bar in `tests/test_beam.py`: 1 %, or the limit's uncertainty where larger.",
         chain_limit_section(),
+        "",
+        "### Against a finite-element beam whose mesh grows and shrinks at the exit",
+        "The deployment truth `tests/truths/growing_beam.py` (imports nothing from wispsim): Euler-Bernoulli "
+        "elements on a mesh that follows the material, a root element of exact moving length at the exit, split "
+        "on extrusion and dropped on retraction, generalised-alpha steps (h = 2.5 m, 0.1 s; converged to < 0.1 % "
+        "in mesh, step and the number of damped modes, `tests/test_truths_growing_beam.py`). Where the chain's "
+        "extrapolated limit is uncertain (a peak on a switch jump, fig6 at zeta = 0.01), the truth decides.",
+        deployment_truth_section(),
         "",
         "### Convergence in the number of modes nu",
         "The root moment from the inertia loads along the beam converges much faster than the modal sum of the "
