@@ -89,8 +89,8 @@ def test_each_spin_table_is_interpolated_on_its_own():
     t = np.array([0.0, 1.0, 2.0])
     rows_a = [[0.01, 0.02, 0.03], [0.02, 0.01, 0.0], [0.0, 0.0, 0.01]]
     rows_b = [[-0.01, 0.0, 0.02], [0.03, -0.02, 0.01], [0.01, 0.01, 0.01]]
-    for rows in (rows_a, rows_b, rows_a):
-        s = Scenario.from_dict({"spin": {"kind": "table", "table_t_s": t.tolist(), "table_omega_rad_s": rows}})
+    for times, rows in (([0, 1, 2], rows_a), (t.tolist(), rows_b), (t.tolist(), rows_a)):  # whole-second times too
+        s = Scenario.from_dict({"spin": {"kind": "table", "table_t_s": times, "table_omega_rad_s": rows}})
         np.testing.assert_allclose(SpinHistory.from_spin(s.spin)(t)[0], rows, rtol=0, atol=1e-15)
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import wispsim
-from wispsim.chain import spring_moduli, stiffness_matrix
+from wispsim.chain import particle_masses, spring_moduli, stiffness_matrix
 from wispsim.modal import build_tables, plane_modes, reprojection
 from wispsim import spinning_frequencies
 from truths import continuum
@@ -26,6 +26,15 @@ def test_springs_match_cantilever_tip_and_p2_exactly(n):
     # exact up to round-off (the stiffness' condition number grows like n^4)
     assert x[0] == pytest.approx(continuum.static_tip_deflection(EI, ell, F), rel=1e-10)
     assert x[1] == pytest.approx(continuum.cantilever_deflection(EI, ell, F, ell - L), rel=1e-10)
+
+
+@pytest.mark.parametrize("n", [1, 3, 8])
+def test_particle_masses_are_the_beam_mass(n):
+    """m_1..m_{n+2} (Eqs. 1-2): rho L / 2 at both ends, rho L between, total rho (n + 1) L."""
+    m = particle_masses(n, RHO, 2.0)
+    assert m.shape == (n + 2,)
+    assert m[0] == m[-1] == pytest.approx(RHO) and np.allclose(m[1:-1], 2 * RHO)
+    assert m.sum() == pytest.approx(RHO * (n + 1) * 2.0, rel=1e-14)
 
 
 @pytest.mark.parametrize("n", [1, 2])
