@@ -92,13 +92,17 @@ def test_each_spin_table_is_interpolated_on_its_own():
     for times, rows in (([0, 1, 2], rows_a), (t.tolist(), rows_b), (t.tolist(), rows_a)):  # whole-second times too
         s = Scenario.from_dict({"spin": {"kind": "table", "table_t_s": times, "table_omega_rad_s": rows}})
         np.testing.assert_allclose(SpinHistory.from_spin(s.spin)(t)[0], rows, rtol=0, atol=1e-15)
+    late = Scenario.from_dict({"spin": {"kind": "table", "table_t_s": [5.0, 6.0, 7.0], "table_omega_rad_s": rows_b}})
+    w, wd = SpinHistory.from_spin(late.spin)(np.array([0.0, 2.5]))  # before the first row: held
+    np.testing.assert_allclose(w, [rows_b[0], rows_b[0]], rtol=0, atol=1e-15)
+    assert np.all(wd == 0)
 
 
 def test_spinup_is_eq33():
     w = [0.004, -0.002, 0.003]
     s = Scenario.from_dict({"spin": {"kind": "spinup", "omega_rad_s": w, "rise_time_s": 120.0}})
     om, omd = ec.spinup(w, 120.0)
-    t = np.array([0.0, 7.0, 45.5, 60.0, 119.0, 120.0, 300.0])
+    t = np.array([0.0, 0.5, 7.0, 45.5, 60.0, 119.0, 120.0, 300.0])
     got_w, got_wd = SpinHistory.from_spin(s.spin)(t)
     np.testing.assert_allclose(got_w, [om(ti) for ti in t], rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(got_wd, [omd(ti) for ti in t], rtol=1e-13, atol=1e-18)
