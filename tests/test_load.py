@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -101,12 +102,17 @@ def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
         assert len(workers) == 2, [w.cmdline() for w in workers]
         want = {name: f"{wispsim.simulate(wispsim.preset(name)).summary['peak_root_moment_Nm']:.4g}"
                 for name in ("fig1", "fig2")}
+        names = [("fig1", "fig2")[i % 2] for i in range(8)]
         sessions = []
         try:
-            for i in range(8):
-                name = ("fig1", "fig2")[i % 2]
-                sessions.append(pull_session(url=f"http://127.0.0.1:{port}/app", arguments={"preset": name}))
-                _, summary, _ = lt.find_models(sessions[-1].document)
+            # Opened together, as a team does: the kernel hands each connection to a process waiting in
+            # accept, so one after another on an idle server may all reach the same process.
+            with ThreadPoolExecutor(len(names)) as pool:
+                opening = [pool.submit(pull_session, url=f"http://127.0.0.1:{port}/app", arguments={"preset": name})
+                           for name in names]
+                sessions = [f.result() for f in opening]
+            for name, session in zip(names, sessions):
+                _, summary, _ = lt.find_models(session.document)
                 shown = re.search(r'ws-peak-M">([^<]*)<', html.unescape(summary.text))
                 assert shown and shown.group(1) == want[name], (name, summary.text[:300])
             # each open session is a websocket held by the worker process that serves it
