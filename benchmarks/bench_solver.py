@@ -1,4 +1,4 @@
-"""Solver speed and accuracy (issue 3). Run: .venv/bin/python benchmarks/bench_solver.py [--quick]
+"""Solver speed and accuracy. Run: .venv/bin/python benchmarks/bench_solver.py [--quick]
 
 Prints, in one run: the fast path's time, the reference path's time, their ratio and the max
 deviation; the same for a naive implementation (scipy solve_ivp, default RK45 tolerances, stage by

@@ -1,4 +1,4 @@
-"""Fuzz the one scenario validator directly (issue 6).
+"""Fuzz the one scenario validator directly.
 
 Whatever JSON-like garbage goes into ``Scenario.from_dict`` / ``Scenario.from_json`` (nested
 dicts and lists, strings, NaN, infinities, huge numbers, bools, None, bytes that are not UTF-8,

@@ -265,7 +265,7 @@ def _switch_jumps(L):
 
 def test_switch_jumps_in_M_are_a_model_property_of_order_L():
     """M jumps at n -> n+1 because the new chain is (n+2)L long while the old was exactly (n+1)L:
-    the same shape meets a softer chain (PHYSICS.md). The jumps shrink in proportion to L."""
+    the same shape meets a softer chain (docs/model.md). The jumps shrink in proportion to L."""
     j5, r5 = _switch_jumps(5.0)
     j1, r1 = _switch_jumps(1.0)
     assert len(r5.switch_times) == 26 and len(r1.switch_times) == 134

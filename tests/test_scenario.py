@@ -1,4 +1,4 @@
-"""The one validator, JSON round trips, the CLI (issue 2 interfaces, issue 6 bad input)."""
+"""The one validator, JSON round trips, the CLI, bad input."""
 
 import csv
 import io
@@ -68,7 +68,7 @@ def test_json_round_trip_and_overrides():
 
 
 def test_paper_timing_is_1387_s():
-    """PHYSICS.md: v_max 0.133, T_max 1500 covers 134.6 m in 1387 s; both presets take ~1390 s for 135 m."""
+    """docs/model.md: v_max 0.133, T_max 1500 covers 134.6 m in 1387 s; both presets take ~1390 s for 135 m."""
     from wispsim.deployment import _paper_distance, plan
 
     assert _paper_distance(1387.0, 0.133, 1500.0, 0.0, True) == pytest.approx(134.6, abs=0.05)
@@ -135,7 +135,7 @@ def test_cli_modes_prints_spinning_frequencies(capsys):
     assert "n = 29" in out and "rad/s" in out and "Hz" in out
 
 
-# --- property-based: the scenario space (issue 6) ----------------------------------------------
+# --- property-based: the scenario space ----------------------------------------------------
 lengths = st.floats(10.0, 60.0)
 
 

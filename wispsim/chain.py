@@ -10,7 +10,7 @@ import numpy as np
 
 
 def particle_masses(n: int, rho: float, L: float) -> np.ndarray:
-    """Masses m_1..m_{n+2} (Eqs. 1-2 as corrected in PHYSICS.md): rho L/2 at both ends, rho L between.
+    """Masses m_1..m_{n+2} (Eqs. 1-2 as corrected in docs/model.md): rho L/2 at both ends, rho L between.
 
     The OCR's "rho L / (2 (n+1) L)" is garbled; with these values the total is rho (n+1) L, the mass of
     the (n+1)L beam the chain stands for.

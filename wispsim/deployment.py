@@ -7,10 +7,10 @@ Profiles (speed s(t) >= 0 along the direction of the operation, tau = t + offset
 
 With the paper's timing (``paper_offset_s = null``) the retraction starts at tau = 0 (zero speed)
 and the extrusion is its time reverse (offset T - D, so it ends at zero speed): both cover
-135 m in ~1390 s, matching the paper's "1387 s" (PHYSICS.md; the printed Eq. 34 started at t = 0
+135 m in ~1390 s, matching the paper's "1387 s" (docs/model.md; the printed Eq. 34 started at t = 0
 would take ~1140 s). After the deployment ends the length is held (ds = dds = 0).
 
-Stages (PHYSICS.md): with exit offset r and outside length l = d - r + nL, stage n has
+Stages (docs/model.md): with exit offset r and outside length l = d - r + nL, stage n has
 d in [r, r + L]. Extrusion switches n -> n+1 when l crosses (n+1)L; retraction switches n -> n-1
 when l crosses nL. Only crossings strictly inside (0, t_end) switch, so a deployment that ends on
 a multiple of L ends with d = r + L (extrusion) or d = r (retraction).

@@ -66,7 +66,7 @@ def root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, r, q, qd, qdd):
 
     Eq. 32 as printed has (-w3' - w1 w2) as the coefficient of sum_j B_kj q_j; the b2 component of
     r x a (Eq. 52) gives (-w3' + w1 w2): a1 contains + w1 w2 y (from w x (w x r)) and - w3' y. We use
-    the corrected sign (PHYSICS.md; tested against Eq. 52 with particle accelerations).
+    the corrected sign (docs/model.md; tested against Eq. 52 with particle accelerations).
     """
     w1, w2, w3 = omega.T
     wd1, wd2, wd3 = omega_dot.T

@@ -10,7 +10,7 @@ DEG = math.pi / 180.0
 W5 = math.sqrt(1 / 1.01) * DEG  # Eq. 36: |omega| = 1 deg/s with omega_3 = 0.1 omega_1
 
 _PAPER_TIMING = ("Paper profile (v_max = 0.133 m/s, T_max = 1500 s); the 135 m take ~1390 s (paper: 1387 s) "
-                 "with the paper's timing (PHYSICS.md), then 600 s of hold.")
+                 "with the paper's timing (docs/model.md, 'Deployment profiles'), then 600 s of hold.")
 
 
 def _deploy(operation: str) -> dict:

@@ -18,7 +18,7 @@ from typing import Any
 
 from .boom import tube_second_moment
 
-# Caps against overload (issue 6). A request over a cap is refused, not queued.
+# Caps against overload: a request over a cap is refused, not queued.
 MAX_LINKS = 600  # n* (largest number of free particles in any stage)
 MAX_MODES = 16
 MAX_SIM_TIME_S = 100_000.0

@@ -1,6 +1,6 @@
-"""The fully nonlinear particle chain (issue 8): exact kinematics, O(n) equations of motion.
+"""The fully nonlinear particle chain: exact kinematics, O(n) equations of motion.
 
-Same substitute system as the linear model (PHYSICS.md, docs/model.md): particles P_1 (tip) ...
+Same substitute system as the linear model (docs/model.md): particles P_1 (tip) ...
 P_{n+2}, massless rigid links of length L, P_{n+1} on the b3 axis at distance d(t) from O,
 P_{n+2} inside B. Nothing is linearised here. Full statement: ``docs/nonlinear.md``.
 
