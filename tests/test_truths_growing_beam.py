@@ -248,13 +248,25 @@ def test_continuous_beam_model_meets_the_truth(case, truth):
 
     d = copy.deepcopy(PRESETS[case])
     d["model"] = "continuum"
-    try:
-        scenario = wispsim.Scenario.from_dict(d)
-    except wispsim.ScenarioError as e:
-        if e.field == "model" and "continuum" in str(e):
-            pytest.skip("the scenario validator does not know the model 'continuum' yet")
-        raise
-    r = wispsim.simulate(scenario)
+    r = wispsim.simulate(wispsim.Scenario.from_dict(d))
     p = gb.peaks(truth(case))
     assert float(np.max(np.abs(r.tip_y))) == pytest.approx(p["y1"], rel=0.01)
     assert float(np.max(r.root_moment)) == pytest.approx(p["M"], rel=0.01)
+
+
+def test_continuous_beam_under_fast_axial_acceleration_meets_the_truth():
+    """A fast smooth extrusion of a long boom (60 -> 100 m in 40 s, l_ddot up to 0.16 m/s^2): the
+    l_ddot part of the axial force is then as large as the bending stiffness EI/l^2, so its sign and
+    size show in the peaks (the paper's slow profiles hide them). Measured: |y1| 4.1e-4, M 2.7e-4
+    of the truth; that term's sign flipped moves them by ~20 %."""
+    import wispsim
+
+    deg = math.pi / 180
+    p = gb.peaks(gb.simulate(gb.Spin((deg, 0.0, 0.0)), gb.smooth_deployment(60.0, 100.0, 40.0), 100.0, zeta=0.05,
+                             **REF))
+    r = wispsim.simulate({"model": "continuum", "spin": {"kind": "constant", "omega_rad_s": [deg, 0.0, 0.0]},
+                          "deployment": {"operation": "extrude", "initial_length_m": 60.0, "final_length_m": 100.0,
+                                         "profile": "smooth", "duration_s": 40.0, "hold_s": 60.0},
+                          "chain": {"damping_ratio": 0.05}})
+    assert float(np.max(np.abs(r.tip_y))) == pytest.approx(p["y1"], rel=2e-3)
+    assert float(np.max(r.root_moment)) == pytest.approx(p["M"], rel=2e-3)
