@@ -20,6 +20,7 @@ import datetime as dt
 import json
 import os
 import sqlite3
+import time
 
 from .scenario import Scenario, ScenarioError
 
@@ -115,7 +116,7 @@ class LibraryStore:
         except sqlite3.Error as exc:
             raise LibraryError(f"cannot open the library database {self.path!r}: {exc}") from None
         try:
-            con.execute("PRAGMA journal_mode=WAL")
+            _use_wal(con)
             con.execute("PRAGMA synchronous=FULL")
             con.execute("PRAGMA busy_timeout=30000")
             if not self._initialised:
@@ -290,3 +291,17 @@ class LibraryStore:
         except LibraryError as exc:
             name = e.get("name") if isinstance(e, dict) else None
             raise LibraryError(f"entry {i}" + (f" ({name!r:.60})" if name else "") + f": {exc}") from None
+
+
+def _use_wal(con, wait_s: float = 30.0) -> None:
+    """Switch the file to WAL once (it stays so). SQLite answers a journal-mode change that meets
+    another connection with "database is locked" at once, without its busy timeout: several
+    processes opening a new library together retry here."""
+    deadline = time.monotonic() + wait_s
+    while con.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+        try:
+            con.execute("PRAGMA journal_mode=WAL")
+        except sqlite3.OperationalError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.05)
