@@ -38,10 +38,11 @@ import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "browser"))
+sys.path[:0] = [str(ROOT / "tests" / "browser"), str(ROOT / "tests")]
 
 from harness import (CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, install_probe, omega1_peak,  # noqa: E402
-                     preset_peak, probe_result, reset_probe, start_server, stop_server, wait_live, watch_summary)
+                     preset_peak, probe_result, reset_probe, start_server, wait_live, watch_summary)
+from process_group import stop_group  # noqa: E402
 
 # true once the page is drawn; records the page-clock time of that first true
 OPENED_JS = "(dashboard) => { if (window.__wsOpened) return true; " + FIND_BY_CLASS_JS + """
@@ -275,8 +276,8 @@ def main():
             done.first.wait_for(timeout=120_000)
             browser.close()
     finally:
-        stop_server(proc)
-        stop_server(minimal)
+        stop_group(proc)
+        stop_group(minimal)
     return finish(report, args)
 
 

@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from process_group import stop_group
+
 BIN = Path(sys.executable).parent
 START_TIMEOUT_S = 60
 
@@ -21,18 +23,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _kill(proc: subprocess.Popen) -> None:
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-            proc.wait(timeout=10)
-            return
-        except ProcessLookupError:
-            return
-        except subprocess.TimeoutExpired:
-            continue
 
 
 class LoopbackCluster:
@@ -105,7 +95,7 @@ class LoopbackCluster:
 
     def close(self) -> None:
         for p in reversed(self.procs):
-            _kill(p)
+            stop_group(p)
 
     def __enter__(self):
         try:

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import (CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, PEAK_JS, ROOT, start_server,  # noqa: E402
-                     stop_server, wait_live)
+from harness import CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, PEAK_JS, ROOT, start_server, wait_live  # noqa: E402
+from process_group import stop_group  # noqa: E402
 
 ARTIFACTS = ROOT / "test-artifacts"
 SERVER_START_TIMEOUT_S = 90
@@ -65,7 +65,7 @@ def server(tmp_path_factory):
     except RuntimeError as exc:
         pytest.fail(str(exc))
     yield {"url": f"http://127.0.0.1:{port}/app", "port": port, "log": log_path, "proc": proc}
-    stop_server(proc)
+    stop_group(proc)
 
 
 @pytest.fixture(scope="session")

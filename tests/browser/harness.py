@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -23,6 +22,7 @@ import urllib.request
 from pathlib import Path
 
 import wispsim
+from process_group import stop_group
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = "/usr/bin/chromium"  # Debian's; Playwright cannot download its own browser here
@@ -125,7 +125,7 @@ def probe_result(page, want_text: str | None, quiet_ms: int = 600, timeout_ms: i
 
 
 def start_server(port: int, log_path: Path, env_extra: dict | None = None) -> subprocess.Popen:
-    """`panel serve app` on 127.0.0.1:port in its own process group (stop it with ``stop_server``)."""
+    """`panel serve app` on 127.0.0.1:port in its own process group (stop it with ``process_group.stop_group``)."""
     panel = Path(sys.executable).parent / "panel"
     env = {**os.environ, "BOKEH_RESOURCES": "server", **(env_extra or {})}
     log = open(log_path, "w")
@@ -147,18 +147,7 @@ def wait_live(proc: subprocess.Popen, port: int, log_path: Path, timeout_s: floa
                 return
         except OSError:
             if time.time() > deadline:
-                stop_server(proc)
+                stop_group(proc)
                 raise RuntimeError(f"panel serve did not start in {timeout_s:.0f} s:\n{log_path.read_text()}")
             time.sleep(0.3)
 
-
-def stop_server(proc: subprocess.Popen) -> None:
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-            proc.wait(timeout=10)
-            return
-        except ProcessLookupError:
-            return
-        except subprocess.TimeoutExpired:
-            continue

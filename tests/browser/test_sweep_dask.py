@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 from conftest import AppPage, _free_port, _require_chromium
 from dask_loopback import LoopbackCluster
-from harness import start_server, stop_server, wait_live
+from harness import start_server, wait_live
+from process_group import stop_group
 from test_dashboard import _png_colours
 
 import wispsim
@@ -44,7 +45,7 @@ def dask_server(tmp_path_factory):
         except RuntimeError as exc:
             pytest.fail(str(exc))
         finally:
-            stop_server(proc)
+            stop_group(proc)
 
 
 def test_the_sweep_tab_runs_on_dask_says_so_and_draws_the_heat_map(page, dask_server, artifacts):
