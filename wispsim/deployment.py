@@ -135,7 +135,11 @@ def plan(dep: dict, link_length: float | None = None) -> DeploymentPlan:
 
 @lru_cache(maxsize=256)
 def _plan(dep_items: tuple, link_length: float | None) -> DeploymentPlan:
-    dep = dict(dep_items)
+    return _build_plan(dict(dep_items), link_length)
+
+
+def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
+    """The plan itself, undecorated (so that mutation testing reaches it; the cache is ``_plan``)."""
     op = dep["operation"]
     l0 = dep["initial_length_m"]
     lf = l0 if op == "fixed" else dep["final_length_m"]
