@@ -44,6 +44,8 @@ from harness import (CHROMIUM, CHROMIUM_ARGS, FIND_BY_CLASS_JS, install_probe, o
                      preset_peak, probe_result, reset_probe, start_server, wait_live, watch_summary)
 from process_group import stop_group  # noqa: E402
 
+import load_test as lt  # noqa: E402  (this script's folder, benchmarks/)
+
 # true once the page is drawn; records the page-clock time of that first true
 OPENED_JS = "(dashboard) => { if (window.__wsOpened) return true; " + FIND_BY_CLASS_JS + """
   if (!(window.Bokeh && Bokeh.documents.length > 0 && Bokeh.documents[0].is_idle)) return false;
@@ -129,16 +131,6 @@ def start_minimal_server(port: int, log_path: Path) -> subprocess.Popen:
             start_new_session=True)
 
 
-def _load_test_module():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("wispsim_load_test", ROOT / "benchmarks" / "load_test.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> dict:
     """Page opens of the minimal app and the dashboard, alternating; /liveness during them; then
     dashboard opens while two other sessions update."""
@@ -157,7 +149,6 @@ def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> 
         live = {k: p.finish() for k, p in probes.items()}
     out = {"open_s": times, "liveness": live, "load_during_opens": os.getloadavg()[0]}
 
-    lt = _load_test_module()
     lt.import_panel_models()
     lt.import_app_models(ROOT / "app")
     lt.drop_patches_before_pull()

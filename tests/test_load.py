@@ -11,7 +11,6 @@ cleanup is not runaway: within a bounded ratio of the first round's (a per-sessi
 from __future__ import annotations
 
 import html
-import importlib.util
 import json
 import os
 import re
@@ -29,16 +28,10 @@ import pytest
 import wispsim
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.append(str(ROOT / "benchmarks"))
+import load_test as lt  # noqa: E402
 
 pytestmark = pytest.mark.slow
-
-
-def _load_test_module():
-    spec = importlib.util.spec_from_file_location("wispsim_load_test", ROOT / "benchmarks" / "load_test.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
 
 
 MAX_CLEANUP_GROWTH = 1.3  # RSS after round 2's cleanup / after round 1's
@@ -51,7 +44,6 @@ def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
     banner, memory levels off, as in docs/docker.md ("Capacity / scale-out"). An open defect, cause
     not yet found: about one update in 200-500 never reaches its summary (1 of 219 at think 5 s, 2
     of 458 at 0.5 s); allowed up to MAX_LOST_UPDATES of them so that any other loss still fails."""
-    lt = _load_test_module()
     report = lt.run(sessions=20, duration=30.0, rounds=2, max_updates=200, update_timeout=120.0, think_s=5.0,
                     check_ms=1000, lifetime_ms=3000, num_threads=0)  # the image's default
     text = lt.format_report(report)
@@ -80,7 +72,6 @@ def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
     import psutil
     from bokeh.client import pull_session
 
-    lt = _load_test_module()
     lt.import_panel_models()
     lt.import_app_models(ROOT / "app")
     lt.drop_patches_before_pull()
