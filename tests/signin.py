@@ -28,12 +28,15 @@ def request(port: int, method: str, path: str, body: str | None = None, cookie: 
     return r.status, r.getheader("Location") or "", r.msg.get_all("Set-Cookie") or [], data
 
 
-def ws_handshake(port: int, origin: str, token: str, cookie: str | None = None) -> tuple[int, str]:
+def ws_open(port: int, origin: str, token: str, cookie: str | None = None) -> tuple[int, str, socket.socket]:
+    """The app's websocket handshake on a new connection, left open (a session the server holds):
+    the status, the response head and the socket."""
     key = base64.b64encode(os.urandom(16)).decode()
     req = (f"GET /app/ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: {origin}\r\n"
            f"Sec-WebSocket-Protocol: bokeh, {token}\r\n" + (f"Cookie: {cookie}\r\n" if cookie else "") + "\r\n")
-    with socket.create_connection(("127.0.0.1", port), timeout=30) as s:
+    s = socket.create_connection(("127.0.0.1", port), timeout=30)
+    try:
         s.sendall(req.encode())
         data = b""
         while b"\r\n\r\n" not in data:
@@ -41,8 +44,18 @@ def ws_handshake(port: int, origin: str, token: str, cookie: str | None = None) 
             if not chunk:
                 break
             data += chunk
-    head = data.split(b"\r\n\r\n")[0].decode("latin-1")
-    return int(head.split()[1]), head
+        head = data.split(b"\r\n\r\n")[0].decode("latin-1")
+        return int(head.split()[1]), head, s
+    except BaseException:
+        s.close()
+        raise
+
+
+def ws_handshake(port: int, origin: str, token: str, cookie: str | None = None) -> tuple[int, str]:
+    """The handshake's status and response head; the connection is closed."""
+    status, head, s = ws_open(port, origin, token, cookie)
+    s.close()
+    return status, head
 
 
 def pull_document(port: int, origin: str, token: str, cookie: str) -> str:

@@ -24,7 +24,6 @@ from the Sweep tab's view object there.
 
 from __future__ import annotations
 
-import base64
 import fnmatch
 import importlib.metadata as md
 import json
@@ -43,6 +42,7 @@ from pathlib import Path
 
 import pytest
 from packaging.requirements import Requirement
+from signin import EXTERNAL, ws_handshake, ws_open
 
 dockerfile_parse = pytest.importorskip("dockerfile_parse")
 
@@ -297,21 +297,23 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _ws_handshake(port: int, origin: str, token: str) -> tuple[int, str]:
-    key = base64.b64encode(os.urandom(16)).decode()
-    req = (f"GET /app/ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-           f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: {origin}\r\n"
-           f"Sec-WebSocket-Protocol: bokeh, {token}\r\n\r\n")
-    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
-        s.sendall(req.encode())
-        data = b""
-        while b"\r\n\r\n" not in data:
-            chunk = s.recv(4096)
-            if not chunk:
-                break
-            data += chunk
-    head = data.split(b"\r\n\r\n")[0].decode("latin-1")
-    return int(head.split()[1]), head
+def _app_page_token(port: int) -> str:
+    """GET /app: 200, and every script, style sheet and icon it references is served by this server
+    (no CDN, no web fonts, no other host); returns the page's session token."""
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=90) as r:
+        assert r.status == 200
+        html = r.read().decode()
+    hosts = set(EXTERNAL.findall(html)) - {"www.w3.org"}  # XML namespace names (SVG), never fetched
+    assert not hosts, f"the page references external hosts: {sorted(hosts)}"
+    refs = re.findall(r"(?:src|href)=\"([^\"]+)\"", html)
+    assert refs
+    for ref in refs:
+        if ref.startswith(("data:", "#")):
+            continue  # inline, nothing fetched
+        assert not re.match(r"(?:[a-z]+:)?//", ref) or ref.startswith(f"http://127.0.0.1:{port}/"), ref
+        with urllib.request.urlopen(urllib.parse.urljoin(f"http://127.0.0.1:{port}/app", ref), timeout=30) as r:
+            assert r.status == 200, ref
+    return re.search(r'"token":\s*"([^"]+)"', html).group(1)
 
 
 def _stage_workdir(dest: Path) -> Path:
@@ -404,27 +406,13 @@ def test_image_serve_command_end_to_end(image_server):
     with urllib.request.urlopen(url + "?endpoint=/app", timeout=90) as r:
         assert r.status == 200 and json.load(r) == {"/app": True}
 
-    # 2. the app page: 200, and every resource is served by this server (no CDN, no web fonts)
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=90) as r:
-        assert r.status == 200
-        html = r.read().decode()
-    hosts = set(re.findall(r"(?:https?:)?//([A-Za-z0-9.-]+\.[A-Za-z]{2,})[/:\"']", html))
-    hosts -= {"www.w3.org"}  # XML namespace names (SVG), never fetched
-    assert not hosts, f"the page references external hosts: {sorted(hosts)}"
-    refs = re.findall(r"(?:src|href)=\"([^\"]+)\"", html)
-    assert refs
-    for ref in refs:  # every script, style sheet and icon comes from this server, and is there
-        if ref.startswith(("data:", "#")):
-            continue  # inline, nothing fetched
-        assert not re.match(r"(?:[a-z]+:)?//", ref) or ref.startswith(f"http://127.0.0.1:{port}/"), ref
-        with urllib.request.urlopen(urllib.parse.urljoin(f"http://127.0.0.1:{port}/app", ref), timeout=30) as r:
-            assert r.status == 200, ref
-    token = re.search(r'"token":\s*"([^"]+)"', html).group(1)
+    # 2. the app page: 200, and every resource is served by this server
+    token = _app_page_token(port)
 
     # 3. websocket origins: a foreign one is refused, the default allowed one is accepted
-    status, head = _ws_handshake(port, "http://evil.example", token)
+    status, head = ws_handshake(port, "http://evil.example", token)
     assert status == 403, head
-    status, head = _ws_handshake(port, f"http://{env['WISPSIM_ALLOW_WEBSOCKET_ORIGIN'].split(',')[0]}", token)
+    status, head = ws_handshake(port, f"http://{env['WISPSIM_ALLOW_WEBSOCKET_ORIGIN'].split(',')[0]}", token)
     assert status == 101, head
     assert "sec-websocket-protocol: bokeh" in head.lower()
 
@@ -551,22 +539,6 @@ def _run_dashboard(image, name: str, port: int, *extra: str) -> float:
     return _wait_healthy(name)
 
 
-def _ws_open(port: int, origin: str, token: str) -> tuple[int, socket.socket]:
-    """A websocket handshake whose connection is left open (a session the server must close on stop)."""
-    key = base64.b64encode(os.urandom(16)).decode()
-    s = socket.create_connection(("127.0.0.1", port), timeout=30)
-    s.sendall((f"GET /app/ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-               f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: {origin}\r\n"
-               f"Sec-WebSocket-Protocol: bokeh, {token}\r\n\r\n").encode())
-    data = b""
-    while b"\r\n\r\n" not in data:
-        chunk = s.recv(4096)
-        if not chunk:
-            break
-        data += chunk
-    return int(data.split()[1]), s
-
-
 @pytest.mark.docker
 def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(image, tmp_path):
     from wispsim import preset
@@ -585,21 +557,12 @@ def test_container_serves_healthy_offline_as_non_root_and_keeps_the_library(imag
             == "10001:10001"
 
         # the page, through Docker's port mapping: every resource from this server
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/app", timeout=90) as r:
-            assert r.status == 200
-            html = r.read().decode()
-        hosts = set(re.findall(r"(?:https?:)?//([A-Za-z0-9.-]+\.[A-Za-z]{2,})[/:\"']", html)) - {"www.w3.org"}
-        assert not hosts, f"the page references external hosts: {sorted(hosts)}"
-        for ref in re.findall(r"(?:src|href)=\"([^\"]+)\"", html):
-            if not ref.startswith(("data:", "#")):
-                with urllib.request.urlopen(urllib.parse.urljoin(f"http://127.0.0.1:{port}/app", ref), timeout=30) as r:
-                    assert r.status == 200, ref
-        token = re.search(r'"token":\s*"([^"]+)"', html).group(1)
+        token = _app_page_token(port)
 
         # websocket origins
-        status, head = _ws_handshake(port, "http://evil.example", token)
+        status, head = ws_handshake(port, "http://evil.example", token)
         assert status == 403, head
-        status, sock = _ws_open(port, f"http://127.0.0.1:{port}", token)
+        status, _, sock = ws_open(port, f"http://127.0.0.1:{port}", token)
         sockets.append(sock)
         assert status == 101
 
