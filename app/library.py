@@ -151,18 +151,24 @@ class LibraryView:
         self.restore_btn.visible = trash
         self.save_btn.disabled = trash
 
+    async def _write(self, verb: str, call, *args, said, cleared):
+        """``call(*args, user)`` off the event loop: "Not <verb>: <reason>" if the store refuses it, else
+        ``said(its result)``, the ``cleared`` box emptied and the table refreshed."""
+        try:
+            out = await asyncio.to_thread(call, *args, self.user)
+        except LibraryError as exc:
+            self._say(f"Not {verb}: {exc}", "danger")
+            return
+        self._say(said(out))
+        cleared.value = ""
+        self.refresh()
+
     async def _change(self, verb: str, call, *args):
         picked = self._selected()
         if picked is None:
             return
-        try:
-            await asyncio.to_thread(call, picked[0], *args, self.user)
-        except LibraryError as exc:
-            self._say(f"Not {verb}: {exc}", "danger")
-            return
-        self._say(f"Entry {picked[0]} {verb}.")
-        self.new_name.value = ""
-        self.refresh()
+        await self._write(verb, call, picked[0], *args, said=lambda _: f"Entry {picked[0]} {verb}.",
+                          cleared=self.new_name)
 
     async def _rename(self, *_):
         await self._change("renamed", self.store.rename, self.new_name.value)
@@ -178,15 +184,8 @@ class LibraryView:
         if st.scenario is None or st.result is None:
             self._say("Nothing to save yet: no result.", "warning")
             return
-        try:
-            entry = await asyncio.to_thread(self.store.save, self.name.value, self.note.value, st.scenario,
-                                            st.result.summary, self.user)
-        except LibraryError as exc:
-            self._say(f"Not saved: {exc}", "danger")
-            return
-        self._say(f"Saved “{self.name.value.strip()}” (entry {entry}).")
-        self.note.value = ""
-        self.refresh()
+        await self._write("saved", self.store.save, self.name.value, self.note.value, st.scenario, st.result.summary,
+                          said=lambda entry: f"Saved “{self.name.value.strip()}” (entry {entry}).", cleared=self.note)
 
     async def _load(self, *_):
         picked = self._selected()

@@ -68,3 +68,18 @@ def test_anonymous_without_sign_in(store):
     assert view.user == "anonymous"
     _select(view, "ada's")
     assert view.delete_btn.disabled
+
+
+def test_save_says_the_entry_or_why_not_and_keeps_the_note_on_refusal(store):
+    view = _view(store, "ada")
+    view.state.result = types.SimpleNamespace(summary={})
+    view.name.value, view.note.value = "", "why this run"
+    asyncio.run(view._save())
+    assert "Not saved: give the entry a name" in view.status.object
+    assert view.note.value == "why this run" and len(store.list()) == 2  # nothing lost, nothing added
+
+    view.name.value = "  second run "
+    asyncio.run(view._save())
+    (entry,) = [e for e in store.list() if e["name"] == "second run"]
+    assert f"Saved “second run” (entry {entry['id']})." in view.status.object
+    assert view.note.value == "" and entry["owner"] == "ada" and "second run" in list(view.table.value["name"])
