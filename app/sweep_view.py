@@ -338,9 +338,8 @@ class SweepView(pn.viewable.Viewer):
                 sw.sweep(spec, workers=0, cap=MAX_ROWS, progress=progress, on_chunk=on_chunk)
             else:
                 chunk = max(1, min(DASK_CHUNK, math.ceil(spec.n_rows / (4 * dask_backend.threads(client)))))
-                with client.as_current():  # the runner's as_completed() finds the client here
-                    df = sw.sweep(spec, scheduler=client, cap=MAX_ROWS_DASK, chunk_size=chunk, progress=progress,
-                                  on_chunk=on_chunk)
+                df = sw.sweep(spec, scheduler=client, cap=MAX_ROWS_DASK, chunk_size=chunk, progress=progress,
+                              on_chunk=on_chunk)
                 self._note_not_run(df, client)
         except Exception as exc:  # shown in the status line; the view stays usable
             self.error = f"{type(exc).__name__}: {exc}"

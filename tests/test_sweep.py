@@ -90,6 +90,19 @@ def test_failing_scenarios_are_rows_not_crashes_on_both_back_ends(cluster):
     assert local.loc[1:, "peak_root_moment_Nm"].isna().all() and local.loc[1:, "linear_valid"].isna().all()
 
 
+def test_a_client_that_is_not_the_default_runs_the_sweep_on_its_own(cluster):
+    """The runner waits on its own client's futures: a Client made with set_as_default=False (as the
+    app's are) runs the sweep with no ``client.as_current()`` around it and no default client."""
+    import distributed
+
+    with distributed.Client(cluster, set_as_default=False) as client:
+        with pytest.raises(ValueError, match="No clients found"):
+            distributed.default_client()  # nothing to fall back on
+        remote = sw.sweep(GRID, scheduler=client, chunk_size=2)
+        assert client.status == "running"  # the caller's client, left open for the caller
+    pd.testing.assert_frame_equal(sw.sweep(GRID, workers=0), remote, check_exact=True)
+
+
 def test_cli_on_dask_scheduler_writes_parquet_and_resumes(cluster, tmp_path):
     spec = write_spec(tmp_path, GRID)
     out = tmp_path / "grid.parquet"

@@ -111,7 +111,7 @@ def _run_dask(spec: SweepSpec, todo: list[int], scheduler, workers: int | None,
         size = chunk_size or max(1, min(MAX_CHUNK, math.ceil(len(todo) / (4 * nthreads))))
         pending = iter(_chunks(todo, size))
         futures: dict = {}
-        ac = as_completed()
+        ac = as_completed(loop=client.loop)  # this client's, not the process's default one
 
         def submit(rows):
             fut = client.submit(run_chunk, spec.base, [(r, spec.overrides(r)) for r in rows], pure=False)
