@@ -28,6 +28,7 @@ import pytest
 
 from wispsim import Scenario, simulate
 from wispsim.deployment import plan
+from wispsim.inputs import output_times
 from wispsim.motion import SpinHistory
 
 try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
@@ -150,6 +151,15 @@ def test_deployment_kinematics_stages_and_switches_are_the_profile_formulas(name
     np.testing.assert_allclose(p.switch_times, ec.switch_times(dep["operation"], length, l0, lf, D, L),
                                rtol=0, atol=1e-8 * D)
     assert len(p.switch_times) == abs(p.n_final - p.n_initial) > 0
+
+
+def test_output_grid_is_every_dt_and_ends_at_the_end_time():
+    """0, dt, 2 dt, ... and the end time itself when dt does not divide it; an end time off a grid
+    point by rounding only (the deployment's end is root-found) adds no sliver step."""
+    np.testing.assert_array_equal(output_times(10.5, 1.0), np.append(np.arange(11.0), 10.5))
+    np.testing.assert_array_equal(output_times(10.0, 1.0), np.arange(11.0))
+    t = output_times(1.0e4 + 1e-7, 1.0)  # 1e-11 relative past a grid point
+    assert t.size == 10001 and np.min(np.diff(t)) > 0.999
 
 
 def test_bending_stiffness_from_the_tube_geometry():

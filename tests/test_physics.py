@@ -152,6 +152,16 @@ def test_deflection_scales_with_extrusion_speed():
     assert fast / slow == pytest.approx(2.0, rel=0.02)  # Coriolis load ~ speed: measured 1.989
 
 
+def test_steady_spin_start_is_the_chains_equilibrium():
+    """initial_state = steady_spin under a constant spin: the chain starts deflected and stays there."""
+    w = [math.radians(1.0), math.radians(0.3), math.radians(0.2)]  # omega1 omega3 loads across the boom
+    r = wispsim.simulate({"initial_state": "steady_spin", "spin": {"kind": "constant", "omega_rad_s": w},
+                          "deployment": {"operation": "fixed", "initial_length_m": 20.0, "hold_s": 100.0}})
+    peak = np.hypot(r.tip_x, r.tip_y).max()
+    assert peak > 1e-4
+    assert np.ptp(r.tip_x) < 1e-9 * peak and np.ptp(r.tip_y) < 1e-9 * peak
+
+
 def test_retraction_deflects_more_than_extrusion(paper_runs):
     assert np.abs(paper_runs["fig2"].tip_y).max() > np.abs(paper_runs["fig1"].tip_y).max()
     assert np.abs(paper_runs["fig6"].tip_y).max() > np.abs(paper_runs["fig5"].tip_y).max()
