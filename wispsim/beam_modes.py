@@ -185,10 +185,14 @@ def term_scalars(omega, omega_dot, length, l_dot, l_ddot, r) -> np.ndarray:
     c1, c2 = axial_load(omega, length, l_ddot, r)
     inv2 = 1.0 / length**2
     ex_drive, ey_drive = wd2 + w1 * w3, wd1 - w2 * w3
-    return np.stack([l_ddot / length - theta**2, theta**2, 2 * w3 * theta, wd3, w1 * w2, -(w2**2 + w3**2),
-                     -(w1**2 + w3**2), c1, c2, inv2**2, theta * inv2,
-                     2 * theta, 2 * w3, inv2,
-                     w2 * l_dot, ex_drive, ex_drive * length, w1 * l_dot, ey_drive, ey_drive * length], axis=1)
+    columns = (l_ddot / length - theta**2, theta**2, 2 * w3 * theta, wd3, w1 * w2, -(w2**2 + w3**2),
+               -(w1**2 + w3**2), c1, c2, inv2**2, theta * inv2,
+               2 * theta, 2 * w3, inv2,
+               w2 * l_dot, ex_drive, ex_drive * length, w1 * l_dot, ey_drive, ey_drive * length)
+    S = np.empty((len(length), len(columns)))
+    for c, column in enumerate(columns):
+        S[:, c] = column
+    return S
 
 
 def system(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, EI, EJ, rho, zeta):

@@ -58,91 +58,171 @@ def distinct_runs(*columns) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(new), np.cumsum(new) - 1
 
 
+_SINGLE_THREAD_MULADDS = 1 << 18
+
+
+def small_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b (2-D) in blocks along its long side below OpenBLAS's threading threshold (~2^18
+    multiply-adds): its threads spin while they wait, so a threaded product of this kind costs
+    several times the CPU of a single-threaded one (and waits for a core on a loaded machine);
+    einsum's own loop is eight times slower."""
+    m, k = a.shape
+    n = b.shape[1]
+    if m * k * n <= _SINGLE_THREAD_MULADDS:
+        return a @ b
+    if m >= n:
+        rows = max(1, _SINGLE_THREAD_MULADDS // (k * n))
+        return np.concatenate([a[i : i + rows] @ b for i in range(0, m, rows)])
+    cols = max(1, _SINGLE_THREAD_MULADDS // (m * k))
+    return np.concatenate([a @ b[:, j : j + cols] for j in range(0, n, cols)], axis=1)
+
+
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
+
+
+def inf_norms(X: np.ndarray) -> np.ndarray:
+    """||X_i||_inf (largest absolute row sum) of each matrix in a stack, column by column: numpy's
+    reductions over an axis of length 5-9 cost more than these few vector operations."""
+    A = np.abs(X)
+    rows = A[:, :, 0].copy()
+    for j in range(1, X.shape[2]):
+        rows += A[:, :, j]
+    return rows.max(axis=1)
 
 
 def expm_batch(X: np.ndarray) -> np.ndarray:
     """exp of each matrix in a stack: scaling and squaring with a degree-16 Taylor polynomial.
 
-    Each matrix is scaled by its own 2^s so that ||X / 2^s||_1 <= 1 (truncation error below
+    Each matrix is scaled by its own 2^s so that ||X / 2^s||_inf <= 1 (truncation error below
     1/17! ~ 3e-15, relative); the polynomial is evaluated Paterson-Stockmeyer style in powers of
-    Y^4 (7 products instead of 16); matrices sharing s are processed together.
+    Y^4 (6 products instead of 16). The matrices are sorted by s, so that the k-th squaring is one
+    product over the suffix of those with s >= k.
     """
-    norms = np.abs(X).sum(axis=1).max(axis=1)
+    N, n, _ = X.shape
+    if N == 0:
+        return X.copy()
+    norms = inf_norms(X)
     s = np.where(norms > 1.0, np.ceil(np.log2(np.maximum(norms, 1.0))), 0).astype(int)
-    out = np.empty_like(X)
+    order = np.argsort(s, kind="stable")
+    s = s[order]
+    Y = X[order]
+    Y *= np.ldexp(1.0, -s)[:, None, None]
+    Y2 = Y @ Y
+    Y3 = Y2 @ Y
+    Y4 = Y2 @ Y2
+    diag = np.arange(n)
     c = _TAYLOR
-    for si in np.unique(s):
-        idx = np.nonzero(s == si)[0]
-        Y = X[idx] / 2.0**si
-        Y2 = Y @ Y
-        Y3 = Y2 @ Y
-        Y4 = Y2 @ Y2
+    term = np.empty_like(Y)
 
-        diag = np.arange(X.shape[-1])
+    def add_block(E, j):
+        """E += c_4j I + c_4j+1 Y + c_4j+2 Y^2 + c_4j+3 Y^3, in place."""
+        for power, k in ((Y, 1), (Y2, 2), (Y3, 3)):
+            np.multiply(power, c[4 * j + k], out=term)
+            E += term
+        E[:, diag, diag] += c[4 * j]
 
-        def block(j):
-            B = c[4 * j + 1] * Y
-            B += c[4 * j + 2] * Y2
-            B += c[4 * j + 3] * Y3
-            B[:, diag, diag] += c[4 * j]
-            return B
-
-        E = block(3)
-        E += c[16] * Y4
-        for j in (2, 1, 0):
-            E = np.matmul(Y4, E)
-            E += block(j)
-        for _ in range(si):
-            E = E @ E
-        out[idx] = E
+    E = c[16] * Y4
+    add_block(E, 3)
+    for j in (2, 1, 0):
+        E = Y4 @ E
+        add_block(E, j)
+    for first in np.searchsorted(s, np.arange(1, s[-1] + 1)):
+        E[first:] = E[first:] @ E[first:]
+    out = np.empty_like(E)
+    out[order] = E
     return out
 
 
-def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step: float) -> np.ndarray:
-    """Sorted step nodes: output times, breakpoints, and subdivisions so no step exceeds max_step."""
+def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step) -> np.ndarray:
+    """Sorted step nodes: output times, breakpoints, and equal subdivisions of each gap so that no
+    step exceeds max_step (a number, or one per gap of the output times and breakpoints)."""
     nodes = np.unique(np.concatenate([t_out, breaks[(breaks > t_out[0]) & (breaks < t_out[-1])]]))
     gaps = np.diff(nodes)
     pieces = np.maximum(1, np.ceil(gaps / max_step - 1e-9).astype(int))
     if pieces.max() == 1:
         return nodes
-    frac = [np.arange(p) / p for p in range(1, pieces.max() + 1)]
-    extra = [nodes[i] + gaps[i] * frac[p - 1][1:] for i, p in enumerate(pieces) if p > 1]
-    return np.unique(np.concatenate([nodes, *extra]))
+    gap_of = np.repeat(np.arange(len(gaps)), pieces)
+    within = np.arange(len(gap_of)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+    return np.append(nodes[gap_of] + gaps[gap_of] * (within / pieces[gap_of]), nodes[-1])
 
 
-def step_exponentials(A1, A2, h, chunk=1024):
-    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps.
-
-    Runs of identical exponents (a held length under constant spin) are exponentiated once; the rest
-    is worked in chunks that stay in cache (large stacks of small matrices are memory-bound).
-    State s = [q, q', 1]: each exponent X is balanced first, exp(X) = D exp(D^-1 X D) D^-1 with
-    D = diag(I, c I, 1) and c a power of 2 near sqrt(|X_q'q| / |X_qq'|) (~ the modal frequency), so
-    the scaling is exact and ||X|| drops from ~Omega^2 h to ~Omega h: about half the squarings.
-    """
+def magnus_exponents(A1, A2, h) -> np.ndarray:
+    """The fourth-order Magnus exponents h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1] of a stack of steps
+    (A1, A2: A at the two Gauss points of each step)."""
     hh = h[:, None, None]
-    X = 0.5 * hh * (A1 + A2) + (math.sqrt(3) / 12) * hh**2 * (A2 @ A1 - A1 @ A2)
-    new_run = np.ones(len(h), bool)
-    new_run[1:] = np.any(X[1:] != X[:-1], axis=(1, 2))
-    starts = np.nonzero(new_run)[0]
-    distinct = X[starts]
+    X = A1 + A2
+    X *= 0.5 * hh
+    C = A2 @ A1
+    C -= A1 @ A2
+    C *= (math.sqrt(3) / 12) * hh**2
+    X += C
+    return X
+
+
+def balancing(X: np.ndarray) -> np.ndarray:
+    """Per coordinate k of s = [q, q', 1], a power of 2 near sqrt(|X_q'k q k| / |X_qk q'k|) (~ the
+    modal frequency of coordinate k times the step), for the exact similarity D^-1 X D with
+    D = diag(I, diag(c), 1): it balances each oscillator's pair of entries, so that ||X|| drops
+    from ~Omega_k^2 h to ~Omega_k h (about half the squarings)."""
     nu = (X.shape[-1] - 1) // 2
-    q, v, one = slice(0, nu), slice(nu, 2 * nu), 2 * nu
-    upper = np.abs(distinct[:, q, v]).sum(axis=(1, 2))
-    lower = np.abs(distinct[:, v, q]).sum(axis=(1, 2))
+    k = np.arange(nu)
+    upper, lower = np.abs(X[:, k, nu + k]), np.abs(X[:, nu + k, k])
     with np.errstate(divide="ignore", invalid="ignore"):
         e = np.round(0.5 * np.log2(lower / upper))
-    c = np.where(np.isfinite(e), 2.0 ** np.clip(np.nan_to_num(e), -500, 500), 1.0)[:, None, None]
-    distinct[:, q, v] *= c
-    distinct[:, v, q] /= c
-    distinct[:, v, one] /= c[:, :, 0]
-    E = np.empty_like(distinct)
-    for a in range(0, len(starts), chunk):
-        E[a : a + chunk] = expm_batch(distinct[a : a + chunk])
-    E[:, q, v] /= c
-    E[:, v, q] *= c
-    E[:, v, one] *= c[:, :, 0]
-    return E[np.cumsum(new_run) - 1]
+    return np.where(np.isfinite(e), np.ldexp(1.0, np.clip(np.nan_to_num(e), -500, 500).astype(int)), 1.0)
+
+
+EXPM_CHUNK = 512  # matrices per expm_batch call: its nine work arrays then stay in a core's L2 cache
+
+
+def step_exponentials(A1, A2, h):
+    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps
+    (the callers pass distinct steps only: ``distinct_runs``). Each exponent is balanced first
+    (``balancing``): exp(X) = D exp(D^-1 X D) D^-1, exact."""
+    X = magnus_exponents(A1, A2, h)
+    nu = (X.shape[-1] - 1) // 2
+    q, v, one = slice(0, nu), slice(nu, 2 * nu), 2 * nu
+    c = balancing(X)
+    row, col = c[:, :, None], c[:, None, :]
+    X[:, q, v] *= col
+    X[:, v, q] /= row
+    X[:, v, v] *= col / row
+    X[:, v, one] /= c
+    E = np.empty_like(X)
+    for a in range(0, len(E), EXPM_CHUNK):
+        E[a : a + EXPM_CHUNK] = expm_batch(X[a : a + EXPM_CHUNK])
+    E[:, q, v] /= col
+    E[:, v, q] *= row
+    E[:, v, v] *= row / col
+    E[:, v, one] *= c
+    return E
+
+
+PROPAGATION_BLOCK = 32
+
+
+def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    """States s_0 .. s_N of s_{i+1} = E_i s_i. Blocked: the products within blocks of 32 steps are
+    formed for all blocks at once, then one step per block is serial (a Python loop per step costs
+    more than the arithmetic for these small matrices)."""
+    N, n, _ = E.shape
+    B = PROPAGATION_BLOCK
+    nb = -(-N // B)
+    Eb = np.empty((nb * B, n, n))
+    Eb[:N] = E
+    Eb[N:] = np.eye(n)
+    Eb = Eb.reshape(nb, B, n, n)
+    P = np.empty_like(Eb)
+    P[:, 0] = Eb[:, 0]
+    for j in range(1, B):
+        np.matmul(Eb[:, j], P[:, j - 1], out=P[:, j])
+    starts = np.empty((nb, n))
+    s = s0
+    for b in range(nb):
+        starts[b] = s
+        s = P[b, -1] @ s
+    inner = (P @ starts[:, None, :, None]).reshape(nb * B, n)[:N]
+    return np.concatenate([s0[None, :], inner])
 
 
 def apply_switches(tb, E, stage, switch_after):
@@ -168,12 +248,7 @@ def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
     A1 = augmented_matrices(tb, stage[starts], [a[starts] for a in in1], zeta)
     A2 = augmented_matrices(tb, stage[starts], [a[starts] for a in in2], zeta)
     E = apply_switches(tb, step_exponentials(A1, A2, h[starts])[run], stage, switch_after)
-    s = s0
-    trajectory = [s0]
-    for Ei in list(E):
-        s = Ei.dot(s)
-        trajectory.append(s)
-    states = np.array(trajectory)
+    states = propagate(E, s0)
     if not np.all(np.isfinite(states)):
         bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
         raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s (stage n = {stage[max(bad - 1, 0)]})")

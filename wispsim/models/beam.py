@@ -15,7 +15,8 @@ from scipy.integrate import solve_ivp
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
-from ..integrate import FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, step_exponentials, step_nodes
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, distinct_runs, propagate,
+                         small_matmul, step_exponentials, step_nodes)
 from ..motion import SpinHistory
 from ..result import Result
 from ..scenario import MAX_LENGTH_M, Scenario
@@ -104,28 +105,30 @@ class Prepared:
         by_phase = np.where(nodes[:-1] < self.plan.t_end, self.max_phase * shortest**2 / self.omega_hat, np.inf)
         return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, by_phase))
 
-    def rows(self, functions) -> np.ndarray:
-        """The rows [-K, -D, f] of Eq. B5 over the active coordinates at evaluated time functions,
-        (N, a, 2a + 1), from its affine form. einsum, not BLAS: a threaded gemm of this size waits
-        milliseconds for its threads on a loaded machine."""
-        a = len(self.active)
-        sc = term_scalars(*functions, self.r)[:, self.used]
-        return np.einsum("nc,ck->nk", sc, self.terms).reshape(len(sc), a, 2 * a + 1)
+    def scalars(self, functions) -> np.ndarray:
+        """The scalar functions of time of Eq. B5's affine form (``term_scalars``) that act on the
+        active coordinates, (N, u), at evaluated time functions."""
+        return term_scalars(*functions, self.r)[:, self.used]
 
-    def augmented(self, t) -> np.ndarray:
+    def rows(self, scalars) -> np.ndarray:
+        """The rows [-K, -D, f] of Eq. B5 over the active coordinates, (N, a, 2a + 1)."""
+        a = len(self.active)
+        return small_matmul(scalars, self.terms).reshape(len(scalars), a, 2 * a + 1)
+
+    def augmented(self, scalars) -> np.ndarray:
         """A(t) of s' = A s, s = [q, q', 1] over the active coordinates."""
         a = len(self.active)
-        A = np.zeros((len(t), 2 * a + 1, 2 * a + 1))
+        A = np.zeros((len(scalars), 2 * a + 1, 2 * a + 1))
         A[:, :a, a : 2 * a] = np.eye(a)
-        A[:, a : 2 * a, :] = self.rows(self.time_functions(t))
+        A[:, a : 2 * a, :] = self.rows(scalars)
         return A
 
-    def acceleration(self, functions, q, qd) -> np.ndarray:
-        """q'' from Eq. B5 at evaluated time functions (zero on the coordinates at rest)."""
+    def acceleration(self, scalars, q, qd) -> np.ndarray:
+        """q'' from Eq. B5 (zero on the coordinates at rest)."""
         act = self.active
         z = np.concatenate([q[:, act], qd[:, act], np.ones((len(q), 1))], axis=1)
         qdd = np.zeros_like(q)
-        qdd[:, act] = (self.rows(functions) * z[:, None, :]).sum(-1)
+        qdd[:, act] = (self.rows(scalars) @ z[:, :, None])[:, :, 0]
         return qdd
 
     def initial_state(self) -> np.ndarray:
@@ -159,31 +162,6 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
     yield from fast_windows(Prepared(inputs), chunk_points)
 
 
-PROPAGATION_BLOCK = 32
-
-
-def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """States s_0 .. s_N of s_{i+1} = E_i s_i. Blocked: the products within blocks of 32 steps are
-    formed for all blocks at once, then one step per block is serial (a Python loop per step costs
-    more than the arithmetic for these small matrices)."""
-    N, n, _ = E.shape
-    B = PROPAGATION_BLOCK
-    nb = -(-N // B)
-    P = np.empty((nb, B, n, n))
-    pad = np.broadcast_to(np.eye(n), (nb * B - N, n, n))
-    Eb = np.concatenate([E, pad]).reshape(nb, B, n, n)
-    P[:, 0] = Eb[:, 0]
-    for j in range(1, B):
-        np.matmul(Eb[:, j], P[:, j - 1], out=P[:, j])
-    starts = np.empty((nb, n))
-    s = s0
-    for b in range(nb):
-        starts[b] = s
-        s = P[b, -1] @ s
-    inner = np.einsum("bjik,bk->bji", P, starts).reshape(nb * B, n)[:N]
-    return np.concatenate([s0[None, :], inner])
-
-
 def fast_windows(prep: Prepared, chunk_points: int | None):
     t_out = prep.t_out
     nodes = prep.step_nodes()
@@ -200,8 +178,10 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         i0, i1 = at[a], at[b]
         seg = nodes[i0 : i1 + 1]
         h = np.diff(seg)
-        A = prep.augmented(np.concatenate([seg[:-1] + GAUSS[0] * h, seg[:-1] + GAUSS[1] * h]))
-        E = step_exponentials(A[: len(h)], A[len(h) :], h)
+        sc = prep.scalars(prep.time_functions(np.concatenate([seg[:-1] + GAUSS[0] * h, seg[:-1] + GAUSS[1] * h])))
+        starts, run = distinct_runs(h, sc[: len(h)], sc[len(h) :])
+        A1, A2 = prep.augmented(sc[starts]), prep.augmented(sc[len(h) + starts])
+        E = step_exponentials(A1, A2, h[starts])[run]
         states = propagate(E, s)
         if not np.all(np.isfinite(states)):
             bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
@@ -241,7 +221,7 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
     """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope."""
     functions = prep.time_functions(t_out)
     omega, omega_dot, length, l_dot, l_ddot = functions
-    qdd = prep.acceleration(functions, q, qd)
+    qdd = prep.acceleration(prep.scalars(functions), q, qd)
     M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
     ex, ey = prep.mats.ex.astype(bool), prep.mats.ey.astype(bool)
     X, Y = q[:, ex], q[:, ey]
