@@ -84,7 +84,7 @@ def chain_breakdown(reps: int = 20) -> str:
     h = np.diff(nodes)
     in1, in2 = prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage)
     starts, run = ig.distinct_runs(stage, h, *in1, *in2)
-    A = [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta) for inp in (in1, in2)]
+    A = [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta, prep.coords) for inp in (in1, in2)]
     E = ig.step_exponentials(A[0], A[1], h[starts])[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
@@ -98,10 +98,7 @@ def chain_breakdown(reps: int = 20) -> str:
             times.append(time.process_time() - t)
         return min(times) * 1e3
 
-    def product():
-        s = s0
-        for Ei in list(E):
-            s = Ei.dot(s)
+    keep = np.concatenate([prep.coords, prep.tb.nu + prep.coords, [2 * prep.tb.nu]])
 
     parts = [
         ("scenario inputs and preparation (deployment plan, stages, tables from the cache)",
@@ -110,11 +107,11 @@ def chain_breakdown(reps: int = 20) -> str:
          lambda: (chain._step_plan(prep), prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage),
                   prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage), ig.distinct_runs(stage, h, *in1, *in2))),
         ("A(t) at both Gauss points (Eqs. 18-20, 26)",
-         lambda: [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta)
+         lambda: [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta, prep.coords)
                   for inp in (in1, in2)]),
         ("step exponentials (Magnus-4 exponent, balancing, expm)", lambda: ig.step_exponentials(A[0], A[1], h[starts])),
-        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.tb, E.copy(), stage, switch_after)),
-        ("sequential product s_i+1 = E_i s_i", product),
+        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.tb, E.copy(), stage, switch_after, prep.coords)),
+        ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep])),
         ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.t_out, res.q, res.qdot, "fast")),
         ("summary (peaks, link rotation)", lambda: Result.summary.func(res) and Result.link_rotation.func(res)),
     ]

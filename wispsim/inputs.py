@@ -44,6 +44,26 @@ class ScenarioInputs:
         """Outside length l(t), l_dot, l_ddot (Eqs. 34-35 or the smooth profile)."""
         return self.deployment.kinematics(t)
 
+    def moving_planes(self) -> tuple[bool, bool]:
+        """Whether the x- and the y-plane deflections can leave rest. With omega_3 = 0 and one of
+        omega_1, omega_2 zero at all times the planes do not couple (the gyroscopic, omega_1 omega_2
+        and omega_3_dot terms vanish: Eqs. 18-19, B5) and a plane whose forcing is identically zero
+        (x is driven by omega_2, y by omega_1: Eqs. 20, B8) starts and stays at rest, in either
+        initial state. Models then integrate only the other plane."""
+        spin = self.spin
+        rows = np.vstack([spin.omega_final[None, :], spin.table_omega.reshape(-1, 3)]) \
+            if spin.kind == "table" else spin.omega_final[None, :]
+        zero = np.all(rows == 0.0, axis=0)
+        if not zero[2] or not (zero[0] or zero[1]):
+            return True, True
+        return bool(not zero[1]), bool(not zero[0])
+
+    def moving_coordinates(self, nu: int) -> np.ndarray:
+        """Indices of the modal coordinates that can move, in the models' ordering x1, y1, x2, y2, ..."""
+        x, y = self.moving_planes()
+        every = np.arange(nu)
+        return every[(every % 2 == 0) & x | (every % 2 == 1) & y]
+
     @property
     def breakpoints(self) -> np.ndarray:
         """Times where an input is not smooth (end of deployment, spin breakpoints)."""

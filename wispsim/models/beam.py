@@ -49,26 +49,12 @@ class Prepared:
         self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
         self.max_phase = MAX_PHASE_PER_STEP_RAD
         self.phi_samples, self.dphi_samples = _samples(self.nu)
-        self.active = self.active_coordinates()
+        self.active = inputs.moving_coordinates(self.nu)
         a = np.concatenate([self.active, self.nu + self.active, [2 * self.nu]])
         self.all_terms = system_terms(self.mats, self.r, self.EI, self.EJ, self.rho, self.zeta)
         terms = self.all_terms[:, self.active][:, :, a]
         self.used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))  # terms that act on the active coordinates
         self.terms = terms[self.used].reshape(len(self.used), terms.shape[1] * terms.shape[2])
-
-    def active_coordinates(self) -> np.ndarray:
-        """The modal coordinates that can move. With omega_3 = 0 and one of omega_1, omega_2 zero at all
-        times, Eq. B5 has no coupling between the planes (Gy, Sxy terms vanish) and the plane whose
-        forcing (B8) is identically zero starts and stays at rest: only the other plane is integrated."""
-        spin = self.base.spin
-        rows = np.vstack([spin.omega_final[None, :], spin.table_omega.reshape(-1, 3)]) \
-            if spin.kind == "table" else spin.omega_final[None, :]
-        zero = np.all(rows == 0.0, axis=0)
-        every = np.arange(self.nu)
-        if not zero[2] or not (zero[0] or zero[1]):
-            return every
-        driven = (~zero[1]) * self.mats.ex + (~zero[0]) * self.mats.ey  # x by omega_2, y by omega_1 (Eq. B8)
-        return every[driven.astype(bool)]
 
     def input_timescale(self) -> float:
         """Shortest time over which omega(t) or l(t) change shape (as the chain's)."""

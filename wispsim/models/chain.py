@@ -32,6 +32,7 @@ class Prepared(ChainStages):
         super().__init__(inputs)
         self.tb = tables(inputs.rho, inputs.EI, inputs.EJ, self.L, inputs.modes, self.plan.n_max)
         self.zeta = inputs.zeta
+        self.coords = inputs.moving_coordinates(self.tb.nu)
         omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
         self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
@@ -99,7 +100,7 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
         states = integrate_magnus(prep.tb, stage[i0:i1], prep.inputs, prep.zeta, s, nodes[i0 : i1 + 1],
-                                  switch_after[i0:i1])
+                                  switch_after[i0:i1], prep.coords)
         s = states[-1]
         rows = at[a + (0 if first else 1) : b + 1] - i0
         times = t_out[a + (0 if first else 1) : b + 1]
