@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from wispsim import Scenario, simulate
 from wispsim.deployment import plan
@@ -151,6 +152,42 @@ def test_deployment_kinematics_stages_and_switches_are_the_profile_formulas(name
     np.testing.assert_allclose(p.switch_times, ec.switch_times(dep["operation"], length, l0, lf, D, L),
                                rtol=0, atol=1e-8 * D)
     assert len(p.switch_times) == abs(p.n_final - p.n_initial) > 0
+
+
+def covered_paper(operation, t, v, T, tau0):
+    """Length covered from tau0 to tau0 + t: the integral of Eq. 34 (extrusion) or Eq. 35
+    (retraction), written out."""
+    tau = tau0 + t
+    if operation == "extrude":
+        return v * (t - (tau**4 - tau0**4) / (4 * T**3))
+    return v * (t - ((T - tau0) ** 4 - (T - tau) ** 4) / (4 * T**3))
+
+
+OFFSET_CASES = {  # (operation, l0, lf, paper_offset_s) with v_max = 0.133 m/s, T_max = 1500 s
+    "extrude-offset": ("extrude", 15.0, 95.0, 300.0),  # 80 m, reached before T - offset = 1200 s
+    "retract-offset": ("retract", 140.0, 20.0, 300.0),  # 120 m
+    "extrude-short": ("extrude", 10.0, 10.05, 0.0),  # 5 cm from full speed (Eq. 34 from tau = 0): 0.38 s
+    "extrude-timing": ("extrude", 10.0, 10.05, None),  # the paper's timing: from rest, 19 s
+}
+
+
+@pytest.mark.parametrize("name", list(OFFSET_CASES))
+def test_paper_end_time_is_the_profiles_root_with_any_offset(name):
+    """v_max given: the deployment ends where the profile has covered |lf - l0| (Eqs. 34/35), also
+    with an explicit offset into the profile and for a deployment shorter than a second."""
+    op, l0, lf, offset = OFFSET_CASES[name]
+    T, v, dist = 1500.0, 0.133, abs(lf - l0)
+    dep = {"operation": op, "initial_length_m": l0, "final_length_m": lf, "profile": "paper",
+           "t_max_s": T, "v_max_m_s": v, "paper_offset_s": offset}
+    p = plan(Scenario.from_dict({"deployment": dep}).deployment)
+    if offset is None:  # the paper's timing: the time reverse of a retraction from tau = 0, ending at T
+        want = brentq(lambda t: covered_paper("retract", t, v, T, 0.0) - dist, 0.0, T, xtol=1e-14)
+        offset = T - want
+        assert covered_paper(op, want, v, T, offset) == pytest.approx(dist, rel=1e-9)
+    else:
+        want = brentq(lambda t: covered_paper(op, t, v, T, offset) - dist, 0.0, T - offset, xtol=1e-14)
+    assert p.t_end == pytest.approx(want, rel=1e-9)
+    assert p.offset == pytest.approx(offset, rel=1e-12)
 
 
 def test_output_grid_is_every_dt_and_ends_at_the_end_time():
