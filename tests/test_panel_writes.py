@@ -1,0 +1,100 @@
+"""Panel's queued websocket writes all reach the socket (app/panel_writes.py).
+
+The interleaving that lost about one ω₁ update in 200-500 in benchmarks/load_test.py, replayed
+step by step on Panel's own write path: a queued message's write completes, and in the same turn
+of the event loop another message is queued; the first write task resumes first. Panel 1.9.4 as
+shipped sends the first message only (``test_..._as_shipped`` shows the defect is still there, so
+the fix is still needed), with app/panel_writes.py installed both arrive.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+from pathlib import Path
+
+import panel.io.document as panel_document
+from bokeh.document import Document
+from bokeh.document.events import ModelChangedEvent
+from bokeh.models import Div
+from bokeh.protocol import Protocol
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "app"))
+import panel_writes  # noqa: E402
+
+
+class ScriptedSocket:
+    """A websocket whose writes complete when the test says so; keeps what was written."""
+
+    def __init__(self):
+        self.sent: list[str] = []
+        self.unfinished: list[asyncio.Future] = []
+
+
+def _write(conn, events=None, msg=None):
+    # Panel's hook for sockets other than Tornado's (panel.io.document.extra_socket_handlers)
+    if msg is None:
+        msg = conn.protocol.create("PATCH-DOC", events)
+    conn._socket.sent.append(msg.content_json)
+    done = asyncio.get_running_loop().create_future()
+    conn._socket.unfinished.append(done)
+    return [done]
+
+
+class Connection:
+    def __init__(self):
+        self.protocol = Protocol()
+        self._socket = ScriptedSocket()
+
+
+async def _two_messages_second_queued_as_first_write_completes() -> list[str]:
+    doc, div = Document(), Div(text="")
+    doc.add_root(div)
+    conn = Connection()
+    panel_document.extra_socket_handlers[ScriptedSocket] = _write
+    try:
+        panel_document.schedule_write_events(doc, [conn], [ModelChangedEvent(doc, div, "text", "first")])
+        for _ in range(5):  # the first task writes and awaits its write
+            await asyncio.sleep(0)
+        assert len(conn._socket.sent) == 1 and doc in panel_document._WRITE_BLOCK
+        conn._socket.unfinished.pop().set_result(None)  # the write completes ...
+        # ... and, before the task resumes, the session's next change meets the block: queued
+        panel_document.schedule_write_events(doc, [conn], [ModelChangedEvent(doc, div, "text", "second")])
+        for _ in range(50):  # let every task run to its end, completing each write at once
+            await asyncio.sleep(0)
+            while conn._socket.unfinished:
+                conn._socket.unfinished.pop().set_result(None)
+        return conn._socket.sent
+    finally:
+        del panel_document.extra_socket_handlers[ScriptedSocket]
+        panel_document._WRITE_MSGS.pop(doc, None)
+        panel_document._WRITE_BLOCK.pop(doc, None)
+
+
+def _shipped_dispatch():
+    """Panel's own task, also when an app import in this process has installed the fix."""
+    return getattr(panel_document._dispatch_msgs, "__wrapped__", panel_document._dispatch_msgs)
+
+
+def test_panel_as_shipped_leaves_the_second_message_queued(monkeypatch):
+    monkeypatch.setattr(panel_document, "_dispatch_msgs", _shipped_dispatch())
+    sent = asyncio.run(_two_messages_second_queued_as_first_write_completes())
+    assert len(sent) == 1 and '"first"' in sent[0]
+
+
+def test_with_the_fix_both_messages_are_written_in_order(monkeypatch):
+    monkeypatch.setattr(panel_document, "_dispatch_msgs", _shipped_dispatch())
+    panel_writes.install()
+    panel_writes.install()  # once only: a second call does not wrap the wrapper
+    assert panel_document._dispatch_msgs.wispsim_checks_queue
+    sent = asyncio.run(_two_messages_second_queued_as_first_write_completes())
+    assert len(sent) == 2 and '"first"' in sent[0] and '"second"' in sent[1]
+
+
+def test_the_app_installs_the_fix():
+    import importlib.util
+
+    app = Path(__file__).resolve().parent.parent / "app"
+    spec = importlib.util.spec_from_file_location("wispsim_app_main", app / "main.py")
+    spec.loader.exec_module(importlib.util.module_from_spec(spec))
+    assert getattr(panel_document._dispatch_msgs, "wispsim_checks_queue", False)
