@@ -34,6 +34,7 @@ from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 import panel_writes  # noqa: E402
+import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
 
 log = logging.getLogger("wispsim.app")
 
@@ -115,8 +116,23 @@ def _set_widget_value(widget, v):
             widget.value_throttled = v
 
 
+# the sidebar's cards below the preset: (title, fields); NOTE is the damping note's place
+NOTE = "damping_note"
+CARDS = {
+    "spin": ("Spin of the base B", ("spin_kind", "omega1_deg_s", "omega2_deg_s", "omega3_deg_s", "rise_time_s")),
+    "deployment": ("Deployment", ("operation", "initial_length_m", "final_length_m", "profile", "fit_duration",
+                                  "v_max_m_s", "t_max_s", "duration_s", "hold_s")),
+    "model": ("Model and output", ("model", "modes", "damping_ratio", NOTE, "link_length_m", "exit_offset_m",
+                                   "initial_state", "dt_s")),
+    "advanced": ("Advanced: boom properties", INPUTS),
+}
+
+
 class Controls:
-    """Widgets bound to the state. Sliders update the state on release (``value_throttled``)."""
+    """Widgets bound to the state. Sliders update the state on release (``value_throttled``).
+
+    A card's widgets are made with the card (``card``): the page is built in parts, one per turn of
+    the server's event loop, and the watchers below act on the widgets made so far."""
 
     def __init__(self, state: AppState):
         self.state = state
@@ -125,34 +141,6 @@ class Controls:
         self.errors: dict[str, pn.pane.HTML] = {}
         self.containers: dict[str, pn.Column] = {}
         self._syncing = set()
-        for pname, (start, end, step) in SLIDERS.items():
-            f = UI_BY_NAME.get(pname)
-            lo, hi = f.bounds_ui() if f else (0.0, 1e5)
-            value = getattr(state, pname)
-            # a throttled slider plus a number box for exact values (lighter than EditableFloatSlider,
-            # whose per-widget JS link made each session's document noticeably slower to build)
-            slider = pn.widgets.FloatSlider(label=LABELS[pname], start=min(start, value), end=max(end, value),
-                                            step=step, value=value, sizing_mode="stretch_width",
-                                            format="0[.]000", margin=(5, 5, 5, 10))
-            box = pn.widgets.FloatInput(value=value, start=lo, end=hi, step=step, width=90, align="end",
-                                        margin=(5, 10, 5, 0))
-            self._bind(pname, slider, [(slider, "value_throttled"), (box, "value")], [slider, box])
-        modes = pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,
-                                     sizing_mode="stretch_width")
-        self._bind("modes", modes, [(modes, "value_throttled")], [modes])
-        for pname in INPUTS:
-            w = pn.widgets.FloatInput(label=LABELS[pname], value=getattr(state, pname),
-                                      placeholder="blank: from the tube" if pname.startswith("E") else "",
-                                      sizing_mode="stretch_width")
-            self._bind(pname, w, [(w, "value")], [w])
-        for pname, options in CHOICES.items():
-            kind = pn.widgets.RadioButtonGroup if pname in ("operation", "profile") else pn.widgets.Select
-            kw = dict(button_type="default") if kind is pn.widgets.RadioButtonGroup else {}
-            w = kind(label=LABELS[pname] if kind is pn.widgets.Select else "", options=options,
-                     value=getattr(state, pname), sizing_mode="stretch_width", **kw)
-            self._bind(pname, w, [(w, "value")], [w])
-        w = pn.widgets.Checkbox(label=LABELS["fit_duration"], value=state.fit_duration)
-        self._bind("fit_duration", w, [(w, "value")], [w])
         self.preset = pn.widgets.Select(label="Preset", options=PRESET_LABELS, value=state.preset,
                                         sizing_mode="stretch_width")
         self._bind("preset", self.preset, [(self.preset, "value")], [self.preset])
@@ -164,9 +152,44 @@ class Controls:
         state.param.watch(self._on_visibility, ["spin_kind", "operation", "profile", "fit_duration", "model"])
         state.param.watch(self._on_description, ["scenario", "preset"])
         state.param.watch(self._on_damping_note, "damping_note")
-        self._on_visibility()
         self._on_description()
         self._on_damping_note()
+
+    def _make(self, pname):
+        """The widget(s) of field ``pname``, bound to the state."""
+        state = self.state
+        if pname in SLIDERS:
+            start, end, step = SLIDERS[pname]
+            f = UI_BY_NAME.get(pname)
+            lo, hi = f.bounds_ui() if f else (0.0, 1e5)
+            value = getattr(state, pname)
+            # a throttled slider plus a number box for exact values (lighter than EditableFloatSlider,
+            # whose per-widget JS link made each session's document noticeably slower to build)
+            slider = pn.widgets.FloatSlider(label=LABELS[pname], start=min(start, value), end=max(end, value),
+                                            step=step, value=value, sizing_mode="stretch_width",
+                                            format="0[.]000", margin=(5, 5, 5, 10))
+            box = pn.widgets.FloatInput(value=value, start=lo, end=hi, step=step, width=90, align="end",
+                                        margin=(5, 10, 5, 0))
+            self._bind(pname, slider, [(slider, "value_throttled"), (box, "value")], [slider, box])
+        elif pname == "modes":
+            modes = pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,
+                                         sizing_mode="stretch_width")
+            self._bind("modes", modes, [(modes, "value_throttled")], [modes])
+        elif pname in INPUTS:
+            w = pn.widgets.FloatInput(label=LABELS[pname], value=getattr(state, pname),
+                                      placeholder="blank: from the tube" if pname.startswith("E") else "",
+                                      sizing_mode="stretch_width")
+            self._bind(pname, w, [(w, "value")], [w])
+        elif pname in CHOICES:
+            options = CHOICES[pname]
+            kind = pn.widgets.RadioButtonGroup if pname in ("operation", "profile") else pn.widgets.Select
+            kw = dict(button_type="default") if kind is pn.widgets.RadioButtonGroup else {}
+            w = kind(label=LABELS[pname] if kind is pn.widgets.Select else "", options=options,
+                     value=getattr(state, pname), sizing_mode="stretch_width", **kw)
+            self._bind(pname, w, [(w, "value")], [w])
+        else:  # fit_duration
+            w = pn.widgets.Checkbox(label=LABELS[pname], value=getattr(state, pname))
+            self._bind(pname, w, [(w, "value")], [w])
 
     def _bind(self, pname, main, sources, targets):
         """Widgets -> state on ``sources`` (widget, attribute); state -> every widget in ``targets``."""
@@ -218,27 +241,28 @@ class Controls:
     def _on_visibility(self, *_):
         s = self.state
         w = self.widgets
-        c = self.containers
         moving = s.operation != "fixed"
         paper = s.profile == "paper"
-        c["rise_time_s"].visible = s.spin_kind == "spinup"
-        if s.model not in w["model"].options.values():  # a file's model with no place in the choice
-            w["model"].options = {**w["model"].options, f"{s.model} (from the file)": s.model}
-        beam = s.model == "continuum"
-        w["link_length_m"].label = f"{LABELS['link_length_m']}{' — unused by the beam' if beam else ''}"
-        w["link_length_m"].disabled = self.inputs["link_length_m"].disabled = beam
-        for i in (1, 2, 3):
-            p = f"omega{i}_deg_s"
-            w[p].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
-            w[p].disabled = self.inputs[p].disabled = s.spin_kind == "table"
-        c["final_length_m"].visible = moving
-        c["profile"].visible = moving
-        c["fit_duration"].visible = moving and paper
-        c["v_max_m_s"].visible = moving and paper and not s.fit_duration
-        c["t_max_s"].visible = moving and paper
-        c["duration_s"].visible = moving and (s.fit_duration or not paper)
-        w["initial_length_m"].label = "Initial length (m)" if moving else "Length (m)"
-        w["hold_s"].label = "Hold after deployment (s)" if moving else "Simulated time (s)"
+        shown = {"rise_time_s": s.spin_kind == "spinup", "final_length_m": moving, "profile": moving,
+                 "fit_duration": moving and paper, "v_max_m_s": moving and paper and not s.fit_duration,
+                 "t_max_s": moving and paper, "duration_s": moving and (s.fit_duration or not paper)}
+        for pname, visible in shown.items():
+            if pname in self.containers:
+                self.containers[pname].visible = visible
+        if "model" in w:
+            if s.model not in w["model"].options.values():  # a file's model with no place in the choice
+                w["model"].options = {**w["model"].options, f"{s.model} (from the file)": s.model}
+            beam = s.model == "continuum"
+            w["link_length_m"].label = f"{LABELS['link_length_m']}{' — unused by the beam' if beam else ''}"
+            w["link_length_m"].disabled = self.inputs["link_length_m"].disabled = beam
+        if "omega1_deg_s" in w:
+            for i in (1, 2, 3):
+                p = f"omega{i}_deg_s"
+                w[p].label = f"ω{'₁₂₃'[i - 1]} (deg/s){' — final value' if s.spin_kind == 'spinup' else ''}"
+                w[p].disabled = self.inputs[p].disabled = s.spin_kind == "table"
+        if "hold_s" in w:
+            w["initial_length_m"].label = "Initial length (m)" if moving else "Length (m)"
+            w["hold_s"].label = "Hold after deployment (s)" if moving else "Simulated time (s)"
 
     def _on_description(self, *_):
         scn = self.state.scenario
@@ -249,21 +273,19 @@ class Controls:
         self.damping_note.object = html.escape(self.state.damping_note)
         self.damping_note.visible = bool(self.state.damping_note)
 
-    def sidebar(self):
-        f = self.field
-        return [
-            pn.Column(f("preset"), pn.Row(self.reset), self.description, sizing_mode="stretch_width"),
-            pn.Card(f("spin_kind"), f("omega1_deg_s"), f("omega2_deg_s"), f("omega3_deg_s"), f("rise_time_s"),
-                    title="Spin of the base B", sizing_mode="stretch_width"),
-            pn.Card(f("operation"), f("initial_length_m"), f("final_length_m"), f("profile"), f("fit_duration"),
-                    f("v_max_m_s"), f("t_max_s"), f("duration_s"), f("hold_s"),
-                    title="Deployment", sizing_mode="stretch_width"),
-            pn.Card(f("model"), f("modes"), f("damping_ratio"), self.damping_note, f("link_length_m"),
-                    f("exit_offset_m"), f("initial_state"), f("dt_s"), title="Model and output",
-                    sizing_mode="stretch_width"),
-            pn.Card(*[f(p) for p in INPUTS], title="Advanced: boom properties", collapsed=True,
-                    sizing_mode="stretch_width"),
-        ]
+    def top(self):
+        return pn.Column(self.field("preset"), pn.Row(self.reset), self.description, sizing_mode="stretch_width")
+
+    def card(self, key):
+        """Sidebar card ``key`` of CARDS, its widgets made now."""
+        title, fields = CARDS[key]
+        for pname in fields:
+            if pname != NOTE:
+                self._make(pname)
+        self._on_visibility()
+        self._on_errors()
+        return pn.Card(*[self.damping_note if p == NOTE else self.field(p) for p in fields], title=title,
+                       collapsed=key == "advanced", sizing_mode="stretch_width")
 
 
 def _sweep_tab(state: AppState, select_single_run):
@@ -398,7 +420,6 @@ def create_app():
     state.param.watch(on_progress, ["progress", "running"])
     state.param.watch(on_result, "result")  # first: the numbers reach the browser before the plots
 
-    plots = TracePlots(state)
     beam = Beam3D(state, height=430)
 
     # ---- player / 3D controls -------------------------------------------------------------------
@@ -426,7 +447,6 @@ def create_app():
     nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning", css_classes=["ws-nl"])
     nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
     zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
-    zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
     beam_box = pn.widgets.Checkbox(label="overlay the continuous beam", value=state.overlay_beam, margin=(12, 10),
                                    css_classes=["ws-overlay-beam"], disabled=state.model != "linear")
     beam_box.param.watch(lambda e: setattr(state, "overlay_beam", e.new), "value")
@@ -487,7 +507,6 @@ def create_app():
     files_card = pn.Card(dl_csv, dl_json, dl_report, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
                                                       stylesheets=[CSS], css_classes=["ws-note"]), upload,
                          title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
-    traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
     view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
     # side by side while both get their minimum width, else the 3D view below the plots
     plots_row = pn.Row(sizing_mode="stretch_width", styles={"flex-wrap": "wrap"})
@@ -503,8 +522,7 @@ def create_app():
 
     _build_on_first_view(tabs, {1: library_tab, 2: lambda: _sweep_tab(state, select_single_run)})
 
-    side = controls.sidebar() + [files_card]
-    sidebar = pn.Column(*side[:3], sizing_mode="stretch_width", margin=0)
+    sidebar = pn.Column(controls.top(), sizing_mode="stretch_width", margin=0)
     template = OfflineTemplate(
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",
         logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
@@ -518,15 +536,24 @@ def create_app():
         header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
 
+    def add_plots():  # the figures are the page's largest part: made in a turn of their own
+        plots = TracePlots(state)
+        zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
+        traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
+        plots_row.append(pn.Column(traces, sizing_mode="stretch_width",
+                                   styles={"flex": "58 1 460px", "min-width": "0"}))
+
     _in_turns([
-        lambda: plots_row.append(pn.Column(traces, sizing_mode="stretch_width",
-                                           styles={"flex": "58 1 460px", "min-width": "0"})),
+        lambda: sidebar.append(controls.card("spin")),  # first: a bokeh.client session finds ω1 in the pulled page
+        add_plots,
         lambda: plots_row.append(pn.Column(view3d, sizing_mode="stretch_width",
                                            styles={"flex": "42 1 330px", "min-width": "0"})),
+        lambda: sidebar.append(controls.card("deployment")),
         lambda: single.extend([pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width",
                                       styles={"flex-wrap": "wrap"}), nl_msg, status]),
         lambda: single.append(_limits_card(state)),
-        lambda: sidebar.extend(side[3:]),  # below the fold
+        lambda: sidebar.append(controls.card("model")),  # below the fold
+        lambda: sidebar.extend([controls.card("advanced"), files_card]),
     ])
     on_message()
     on_result()

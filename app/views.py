@@ -3,9 +3,9 @@
 Plain Bokeh figures over ``ColumnDataSource`` objects in ``pn.pane.Bokeh`` (a streamed CDS costs
 a fraction of a HoloViews DynamicMap + Buffer). A run clears the live source and ``.stream``s each
 window the solver yields; pinned runs, the nonlinear check and the continuous beam are extra
-sources drawn dashed / dotted / dash-dotted. One vertical ``Span`` per figure is the shared time
-cursor. ``TracePlots(state, live=False)`` builds the same figures once from the state, without
-panes or watchers (the downloadable report).
+sources drawn dashed / dotted / dash-dotted, each made when first drawn. One vertical ``Span`` per
+figure is the shared time cursor. ``TracePlots(state, live=False)`` builds the same figures once
+from the state, without panes or watchers (the downloadable report).
 """
 
 from __future__ import annotations
@@ -67,9 +67,6 @@ class TracePlots:
     def __init__(self, state, live: bool = True):
         self.state = state
         self.src = ColumnDataSource(_empty(), name="live")
-        self.nl_src = ColumnDataSource(_empty(), name="nonlinear")
-        self.beam_src = ColumnDataSource(_empty(), name="beam")
-        self.pin_srcs = [ColumnDataSource(_empty(), name=f"pin{i}") for i in range(len(PIN_COLOURS))]
         self.allow_src = ColumnDataSource({"t": [0.0, 1.0], "A": [135.0, 135.0]}, name="allowable")
 
         self.f_tip = figure(height=230, title="Tip deflection x₁, y₁ (m)", y_axis_label="m", **FIG_KW)
@@ -82,23 +79,6 @@ class TracePlots:
                             x_range=self.f_tip.x_range, **FIG_KW)
         self.figs = (self.f_tip, self.f_M, self.f_len)
 
-        self.pin_renderers = []
-        for i, (src, colour) in enumerate(zip(self.pin_srcs, PIN_COLOURS)):
-            kw = dict(source=src, line_color=colour, line_dash="dashed", line_width=1.5, visible=False)
-            lab = f"pin {i + 1}"
-            self.pin_renderers.append([self.f_tip.line("t", "tip_y", legend_label=lab, **kw),
-                                       self.f_tip.line("t", "tip_x", legend_label=lab, **kw),
-                                       self.f_M.line("t", "M", legend_label=lab, **kw),
-                                       self.f_len.line("t", "length", legend_label=lab, **kw)])
-        nl = dict(source=self.nl_src, line_color=NONLINEAR_COLOUR, line_dash="dotted", line_width=2.5, visible=False)
-        self.nl_renderers = [self.f_tip.line("t", "tip_x", legend_label="x₁ nonlinear", **nl),
-                             self.f_tip.line("t", "tip_y", legend_label="y₁ nonlinear", **nl),
-                             self.f_M.line("t", "M", legend_label="M nonlinear", **nl)]
-        bm = dict(source=self.beam_src, line_color=BEAM_COLOUR, line_dash="dashdot", line_width=2, visible=False)
-        self.beam_renderers = [self.f_tip.line("t", "tip_x", legend_label="x₁ beam", **bm),
-                               self.f_tip.line("t", "tip_y", legend_label="y₁ beam", **bm),
-                               self.f_M.line("t", "M", legend_label="M beam", **bm)]
-
         rx = self.f_tip.line("t", "tip_x", source=self.src, line_color=LIVE["x"], line_width=2, legend_label="x₁")
         ry = self.f_tip.line("t", "tip_y", source=self.src, line_color=LIVE["y"], line_width=2, legend_label="y₁")
         rm = self.f_M.line("t", "M", source=self.src, line_color=LIVE["M"], line_width=2, legend_label="M")
@@ -106,8 +86,11 @@ class TracePlots:
         # the allowable moment, drawn as data so the y range always includes it (the margin is visible)
         self.allow_r = self.f_M.line("t", "A", source=self.allow_src, line_color="#c0392b", line_dash="dashed",
                                      line_width=2, legend_label="allowable")
-        self._m_data_renderers = ([rm] + [r[2] for r in self.pin_renderers] + [self.nl_renderers[2]]
-                                  + [self.beam_renderers[2]])
+        self._m_data_renderers = [rm]  # the M axis fitted to these when zoomed (overlays join as drawn)
+        self._zoom_M = False
+        # overlay key ("pin0".."pin3", "nonlinear", "beam") -> (source, renderers); made when first
+        # drawn: hidden up front, their ~115 models were a quarter of the page a session builds
+        self._overlays: dict[str, tuple[ColumnDataSource, list]] = {}
         for fig, rends, fmt in ((self.f_tip, [rx, ry], "@tip_x{0.0000} / @tip_y{0.0000} m"),
                                 (self.f_M, [rm], "@M{0.000} N·m"), (self.f_len, [rl], "@length{0.00} m")):
             fig.add_tools(HoverTool(renderers=rends, mode="vline", tooltips=[("t", "@t{0.0} s"), ("", fmt)]))
@@ -139,15 +122,37 @@ class TracePlots:
             self._on_result()
 
     # ---- streaming ---------------------------------------------------------------------------
+    def _overlay_lines(self, key: str):
+        """The source and lines of overlay ``key``, made on first use."""
+        if key in self._overlays:
+            return self._overlays[key]
+        src = ColumnDataSource(_empty(), name=key)
+        if key.startswith("pin"):
+            i = int(key[3:])
+            kw = dict(line_color=PIN_COLOURS[i], line_dash="dashed", line_width=1.5)
+            lab = f"pin {i + 1}"
+            lines = [(self.f_tip, "tip_y", lab), (self.f_tip, "tip_x", lab), (self.f_M, "M", lab),
+                     (self.f_len, "length", lab)]
+        else:
+            kw = (dict(line_color=NONLINEAR_COLOUR, line_dash="dotted", line_width=2.5) if key == "nonlinear"
+                  else dict(line_color=BEAM_COLOUR, line_dash="dashdot", line_width=2))
+            lines = [(self.f_tip, "tip_x", f"x₁ {key}"), (self.f_tip, "tip_y", f"y₁ {key}"),
+                     (self.f_M, "M", f"M {key}")]
+        rends = [fig.line("t", col, source=src, legend_label=lab, visible=False, **kw) for fig, col, lab in lines]
+        for r in rends:
+            r.nonselection_glyph = r.muted_glyph = "auto"
+        self._m_data_renderers += [r for r, (fig, _, _) in zip(rends, lines) if fig is self.f_M]
+        self._overlays[key] = (src, rends)
+        if self._zoom_M:
+            self.set_zoom_M(True)
+        return src, rends
+
     def _on_started(self, event):
         gen, scn = event.new
         self._gen = gen
         self._fresh = True  # the previous run stays drawn until the first window of this one arrives
+        self._overlay(None, "nonlinear")
         with pn.io.unlocked():
-            self.nl_src.data = _empty()
-            for r in self.nl_renderers:
-                r.visible = False
-            self._legend_visibility()
             allowable = scn.boom["allowable_root_moment_Nm"]
             self.allow_src.data = {"t": [0.0, 1.0], "A": [allowable, allowable]}
 
@@ -183,8 +188,9 @@ class TracePlots:
 
     def set_zoom_M(self, zoom: bool):
         """zoom: M axis fitted to the curves; otherwise it always includes the allowable line."""
+        self._zoom_M = zoom
         with pn.io.unlocked():
-            self.f_M.y_range.renderers = self._m_data_renderers if zoom else "auto"
+            self.f_M.y_range.renderers = list(self._m_data_renderers) if zoom else "auto"
 
     def _on_cursor(self, *_):
         r = self.state.result
@@ -198,8 +204,11 @@ class TracePlots:
     def _on_pins(self, *_):
         pins = self.state.pinned
         with pn.io.unlocked():
-            for i, (src, rends) in enumerate(zip(self.pin_srcs, self.pin_renderers)):
+            for i in range(len(PIN_COLOURS)):
                 on = i < len(pins)
+                if not on and f"pin{i}" not in self._overlays:
+                    continue
+                src, rends = self._overlay_lines(f"pin{i}")
                 src.data = ({k: np.asarray(pins[i][k], float) for k in ("t", "tip_x", "tip_y", "M", "length")}
                             if on else _empty())
                 for rend in rends:
@@ -212,14 +221,17 @@ class TracePlots:
                 item.visible = any(r.visible for r in item.renderers)
 
     def _on_nonlinear(self, *_):
-        self._overlay(self.state.nonlinear_result, self.nl_src, self.nl_renderers)
+        self._overlay(self.state.nonlinear_result, "nonlinear")
 
     def _on_beam(self, *_):
-        self._overlay(self.state.beam_result, self.beam_src, self.beam_renderers)
+        self._overlay(self.state.beam_result, "beam")
 
-    def _overlay(self, r, src, renderers):
+    def _overlay(self, r, key):
         """Draw the overlay run ``r`` (None: hide it)."""
+        if r is None and key not in self._overlays:
+            return
         with pn.io.unlocked():
+            src, renderers = self._overlay_lines(key)
             src.data = _empty() if r is None else _rows(r)
             for rend in renderers:
                 rend.visible = r is not None

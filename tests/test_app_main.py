@@ -39,10 +39,13 @@ def test_a_field_error_appears_under_its_widget_and_goes_away():
     state = AppState()
     state.run_sync()
     controls = main.Controls(state)
+    controls.card("spin")
     assert controls.errors == {}  # made on a field's first error, not for every widget up front
     good = state.result
     state.final_length_m = 10.0  # an extrusion that ends shorter than it starts
     assert state.result is good
+    assert "final_length_m" not in controls.errors  # its card is not made yet (the page is built in parts)
+    controls.card("deployment")
     pane = controls.errors["final_length_m"]
     assert pane.visible and "final_length_m" in pane.object
     assert pane in controls.containers["final_length_m"].objects
@@ -100,6 +103,7 @@ def test_the_link_length_is_disabled_for_the_beam_and_the_overlay_for_a_beam_run
 
     state = AppState()
     controls = main.Controls(state)
+    controls.card("model")
     assert not controls.widgets["link_length_m"].disabled
     state.model = "continuum"
     assert controls.widgets["link_length_m"].disabled and controls.inputs["link_length_m"].disabled
