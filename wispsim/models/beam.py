@@ -25,11 +25,15 @@ from ..scenario import MAX_LENGTH_M, Scenario
 # xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
 SHAPE_SAMPLES = 32
 # Magnus steps: at most 1 s, 1/150 of the inputs' timescale (as the chain's), and at most
-# MAX_PHASE_PER_STEP_RAD of the fastest kept mode at the current length. Unlike the chain's, the
-# beam's stiffness diag(Omega^2) itself drifts with l(t), so big phases per step cost accuracy
-# (calibrated against the reference path, tests/test_beam.py).
+# MAX_PHASE_PER_STEP_RAD of the fastest kept mode and FIRST_MODE_PHASE_PER_STEP_RAD of the first
+# at the current length. Unlike the chain's, the beam's stiffness diag(Omega^2) itself drifts with
+# l(t), and the error a step makes in a mode grows as its phase per step to the fourth power:
+# 4 rad costs 1e-3 of the peak in the mode that carries the response (1 rad: 9e-6), but little in
+# a weakly excited higher one (calibrated against the reference path, tests/test_beam.py,
+# tests/test_moving_planes.py).
 STEPS_PER_TIMESCALE = 150.0
 MAX_PHASE_PER_STEP_RAD = 4.0
+FIRST_MODE_PHASE_PER_STEP_RAD = 1.0
 
 
 class Prepared:
@@ -45,7 +49,8 @@ class Prepared:
         self.zeta = inputs.zeta
         self.t_out = inputs.t_out
         self.breaks = inputs.breakpoints
-        self.omega_hat = float(modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.ones(1)).max())
+        at_1m = modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.ones(1))
+        self.omega_hat, self.omega_first = float(at_1m.max()), float(at_1m.min())
         self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
         self.max_phase = MAX_PHASE_PER_STEP_RAD
         self.phi_samples, self.dphi_samples = _samples(self.nu)
@@ -82,13 +87,14 @@ class Prepared:
                       self.zeta)
 
     def step_nodes(self) -> np.ndarray:
-        """Output times, input breakpoints, and subdivisions by the step rule above (the fastest mode's
-        frequency Omega_hat / l^2 taken at the shorter end of each interval's length range; the phase
-        rule only while the length changes)."""
+        """Output times, input breakpoints, and subdivisions by the step rule above (the modes'
+        frequencies Omega / l^2 taken at the shorter end of each interval's length range; the phase
+        rules only while the length changes)."""
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
         ends = self.base.length(nodes)[0]
         shortest = np.minimum(ends[:-1], ends[1:])
-        by_phase = np.where(nodes[:-1] < self.plan.t_end, self.max_phase * shortest**2 / self.omega_hat, np.inf)
+        phase_step = shortest**2 * min(self.max_phase / self.omega_hat, FIRST_MODE_PHASE_PER_STEP_RAD / self.omega_first)
+        by_phase = np.where(nodes[:-1] < self.plan.t_end, phase_step, np.inf)
         return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, by_phase))
 
     def scalars(self, functions) -> np.ndarray:

@@ -1,0 +1,49 @@
+"""The fast paths integrate only the bending planes that can move (``ScenarioInputs.moving_planes``);
+the reference paths integrate every coordinate, so they check that the planes left out stay at
+rest and that nothing that moves is left out."""
+
+import math
+
+import numpy as np
+import pytest
+
+import wispsim
+from wispsim.inputs import ScenarioInputs
+
+DEG = math.pi / 180
+
+
+def _short(model, spin):
+    return wispsim.Scenario.from_dict({
+        "model": model, "spin": spin, "chain": {"modes": 2, "link_length_m": 5.0, "exit_offset_m": 1.0},
+        "deployment": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 30.0,
+                       "profile": "smooth", "duration_s": 150.0, "hold_s": 20.0}})
+
+
+@pytest.mark.parametrize("model", ["linear", "continuum"])
+@pytest.mark.parametrize("axis, still", [(0, "tip_x"), (1, "tip_y")])
+def test_the_plane_left_out_stays_at_rest_and_the_other_matches_the_reference(model, axis, still):
+    omega = [0.0, 0.0, 0.0]
+    omega[axis] = DEG
+    sc = _short(model, {"kind": "constant", "omega_rad_s": omega})
+    assert ScenarioInputs(sc).moving_planes() == ((False, True) if axis == 0 else (True, False))
+    fast, ref = wispsim.simulate(sc), wispsim.simulate(sc, method="reference")
+    moving = "tip_y" if still == "tip_x" else "tip_x"
+    assert np.all(getattr(fast, still) == 0.0) and np.abs(getattr(ref, still)).max() == 0.0
+    assert np.abs(getattr(ref, moving)).max() > 1e-3
+    # the fast path's bar is 1e-4 of the peak; measured: chain 6.1e-5 (x or y) / 8.2e-5 (M), beam
+    # 8.7e-6 / 9.8e-6 (with 4 rad of the first mode per step, as before the first-mode rule: 1.1e-3)
+    allowed = 1e-4 if model == "linear" else 3e-5
+    for name in (moving, "root_moment"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert np.abs(a - b).max() < allowed * np.abs(b).max(), name
+
+
+def test_any_spin_about_the_boom_or_two_normal_components_moves_both_planes():
+    table = {"kind": "table", "table_t_s": [0.0, 10.0, 20.0],
+             "table_omega_rad_s": [[DEG, 0.0, 0.0], [DEG, 0.0, 1e-6], [DEG, 0.0, 0.0]]}
+    assert ScenarioInputs(_short("linear", table)).moving_planes() == (True, True)
+    for omega in ([DEG, 0.0, 1e-9], [DEG, 1e-9, 0.0]):
+        assert ScenarioInputs(_short("linear", {"kind": "constant", "omega_rad_s": omega})).moving_planes() == (True, True)
+    assert ScenarioInputs(_short("linear", {"kind": "spinup", "omega_rad_s": [0.0, DEG, 0.0],
+                                            "rise_time_s": 30.0})).moving_planes() == (True, False)
