@@ -215,16 +215,27 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
     omega, omega_dot, length, l_dot, l_ddot = functions
     qdd = prep.acceleration(prep.scalars(functions), q, qd)
     M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
-    ex, ey = prep.mats.ex.astype(bool), prep.mats.ey.astype(bool)
-    X, Y = q[:, ex], q[:, ey]
-    x, y = X @ prep.phi_samples.T, Y @ prep.phi_samples.T
-    slope = np.arctan(np.sqrt(((X @ prep.dphi_samples.T) ** 2 + (Y @ prep.dphi_samples.T) ** 2).max(axis=1)) / length)
+    (x, dx), (y, dy) = (_plane_samples(prep, q, rows, moving)
+                        for rows, moving in zip((prep.mats.ex, prep.mats.ey), prep.base.moving_planes()))
+    dx *= dx
+    dy *= dy
+    dx += dy
+    slope = np.arctan(np.sqrt(dx.max(axis=1)) / length)
     n = np.full(len(t_out), SHAPE_SAMPLES)
     return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=np.full(len(t_out), prep.r),
                   tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd,
                   x_particles=x, y_particles=y, omega=omega, switch_times=np.zeros(0),
                   deployment_duration=prep.plan.t_end, link_length=0.0, exit_offset=prep.r, model="continuum",
                   method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope, notes=unused_fields(prep.scenario))
+
+
+def _plane_samples(prep: Prepared, q, rows, moving):
+    """One plane's deflections and xi-slopes at the shape samples (T, SHAPE_SAMPLES); zeros for a
+    plane at rest (``ScenarioInputs.moving_planes``)."""
+    if not moving:
+        return np.zeros((len(q), SHAPE_SAMPLES)), np.zeros((len(q), SHAPE_SAMPLES))
+    Q = q[:, rows.astype(bool)]
+    return Q @ prep.phi_samples.T, Q @ prep.dphi_samples.T
 
 
 @lru_cache(maxsize=16)
