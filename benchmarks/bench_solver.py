@@ -33,13 +33,11 @@ def best_of(fn, repeats):
 
 
 def deviation(a, b):
-    worst = 0.0
-    for name in ("tip_x", "tip_y", "root_moment"):
-        x, y = getattr(a, name), getattr(b, name)
-        peak = np.abs(y).max()
-        if peak > 0:
-            worst = max(worst, np.abs(x - y).max() / peak)
-    return worst
+    """Largest deviation of a from b: tip components against the peak tip deflection of b (a plane
+    at rest is exactly 0 on the fast path and round-off on the reference), the moment against its peak."""
+    tip = max(np.abs(b.tip_x).max(), np.abs(b.tip_y).max())
+    return max(np.abs(a.tip_x - b.tip_x).max() / tip, np.abs(a.tip_y - b.tip_y).max() / tip,
+               np.abs(a.root_moment - b.root_moment).max() / np.abs(b.root_moment).max())
 
 
 FRONTIER_LINKS = (5.0, 2.0, 1.0, 0.5, 0.25)
