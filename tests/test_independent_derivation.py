@@ -115,6 +115,8 @@ DEPLOYMENTS = {
                        "profile": "smooth", "duration_s": 90.0},
     "smooth-retract": {"operation": "retract", "initial_length_m": 40.0, "final_length_m": 12.0,
                        "profile": "smooth", "duration_s": 70.0},
+    "smooth-one-switch": {"operation": "extrude", "initial_length_m": 15.5, "final_length_m": 24.0,
+                          "profile": "smooth", "duration_s": 30.0},
     "paper-extrude-duration": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 150.0,
                                "profile": "paper", "duration_s": 1000.0},
     "paper-retract-duration": {"operation": "retract", "initial_length_m": 150.0, "final_length_m": 15.0,
