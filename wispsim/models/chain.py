@@ -127,16 +127,26 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
     omega, omega_dot, d, d_dot, d_ddot = inputs
     qdd = modal_acceleration(tb, n, *inputs, prep.zeta, q, qd)
     M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
-    x = np.einsum("tkj,tj->tk", tb.A[n - 1], q)
-    y = np.einsum("tkj,tj->tk", tb.B[n - 1], q)
-    beyond = np.arange(tb.n_max)[None, :] >= n[:, None]
-    x[beyond] = np.nan
-    y[beyond] = np.nan
+    x, y = particle_deflections(tb, n, q)
     length = prep.plan.kinematics(t_out)[0]
     return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[:, 0], tip_y=y[:, 0],
                   root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd, x_particles=x, y_particles=y, omega=omega,
                   switch_times=prep.plan.switch_times, deployment_duration=prep.plan.t_end,
                   link_length=prep.L, exit_offset=prep.r, model="linear", method=method)
+
+
+def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:
+    """x_k, y_k of P_1..P_n (Eqs. 8-9) at each output, NaN beyond n: the modal matrices of each run of
+    outputs in one stage times that run's q (a gather of the stage's matrices per output would copy
+    n_max x nu numbers per output)."""
+    x = np.full((len(n), tb.n_max), np.nan)
+    y = np.full((len(n), tb.n_max), np.nan)
+    starts = np.flatnonzero(np.diff(n, prepend=-1))
+    for a, b in zip(starts, np.append(starts[1:], len(n))):
+        k = n[a]
+        x[a:b, :k] = q[a:b] @ tb.A[k - 1, :k].T
+        y[a:b, :k] = q[a:b] @ tb.B[k - 1, :k].T
+    return x, y
 
 
 def spinning_frequencies(scenario: Scenario, length: float) -> dict:
