@@ -35,6 +35,7 @@ from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 import panel_writes  # noqa: E402
 import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
+import connect_at_pull  # noqa: E402,F401
 
 log = logging.getLogger("wispsim.app")
 
@@ -318,9 +319,10 @@ def _own_scroll(tab):
 def _in_turns(steps):
     """Run ``steps`` one per turn of the server's event loop right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
-    then, and drops the patches sent before, which that document includes); all at once where
-    there is no server session (a test building the app). After Panel's onload instead, a page
-    opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py)."""
+    then, and drops the patches sent before, which that document includes; the parts built after
+    the pull reach it as patches, connect_at_pull.py); all at once where there is no server session
+    (a test building the app). After Panel's onload instead, a page opened ~1.5x slower (measured
+    as in benchmarks/bench_dashboard.py)."""
     doc = pn.state.curdoc
     if doc is None or doc.session_context is None:
         for step in steps:
