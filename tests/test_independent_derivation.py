@@ -154,6 +154,18 @@ def test_deployment_kinematics_stages_and_switches_are_the_profile_formulas(name
     np.testing.assert_allclose(p.switch_times, ec.switch_times(dep["operation"], length, l0, lf, D, L),
                                rtol=0, atol=1e-8 * D)
     assert len(p.switch_times) == abs(p.n_final - p.n_initial) > 0
+    step, k = (1 if dep["operation"] == "extrude" else -1), np.arange(1, len(p.switch_times) + 1)
+    np.testing.assert_array_equal(p.stage(p.switch_times), p.n_initial + step * k)  # at a switch: after it
+    np.testing.assert_array_equal(p.stage(p.switch_times - 1e-6 * D), p.n_initial + step * (k - 1))
+
+
+def test_a_fixed_length_ignores_the_final_length():
+    """operation = fixed: final_length_m plays no part (here shorter than the link: no error)."""
+    s = Scenario.from_dict({"deployment": {"operation": "fixed", "initial_length_m": 20.0, "final_length_m": 3.0},
+                            "chain": {"link_length_m": 5.0}})
+    p = plan(s.deployment, 5.0)
+    assert p.final_length == p.min_length == p.max_length == 20.0 and p.t_end == 0.0
+    assert p.n_initial == p.n_final == ec.first_stage("fixed", 20.0, 5.0)
 
 
 def covered_paper(operation, t, v, T, tau0):
