@@ -84,7 +84,7 @@ def chain_breakdown(reps: int = 20) -> str:
     h = np.diff(nodes)
     in1, in2 = prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage)
     starts, run = ig.distinct_runs(stage, h, *in1, *in2)
-    A = [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta, prep.coords) for inp in (in1, in2)]
+    A = [ig.augmented_matrices(prep.moving, stage[starts], [a[starts] for a in inp], prep.moving_zeta) for inp in (in1, in2)]
     E = ig.step_exponentials(A[0], A[1], h[starts])[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
@@ -107,12 +107,13 @@ def chain_breakdown(reps: int = 20) -> str:
          lambda: (chain._step_plan(prep), prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage),
                   prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage), ig.distinct_runs(stage, h, *in1, *in2))),
         ("A(t) at both Gauss points (Eqs. 18-20, 26)",
-         lambda: [ig.augmented_matrices(prep.tb, stage[starts], [a[starts] for a in inp], prep.zeta, prep.coords)
+         lambda: [ig.augmented_matrices(prep.moving, stage[starts], [a[starts] for a in inp], prep.moving_zeta)
                   for inp in (in1, in2)]),
         ("step exponentials (Magnus-4 exponent, balancing, expm)", lambda: ig.step_exponentials(A[0], A[1], h[starts])),
-        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.tb, E.copy(), stage, switch_after, prep.coords)),
+        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
         ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep])),
-        ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.t_out, res.q, res.qdot, "fast")),
+        ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.moving, prep.moving_zeta, prep.t_out,
+                                                                   res.q[:, prep.coords], res.qdot[:, prep.coords], "fast")),
         ("summary (peaks, link rotation)", lambda: Result.summary.func(res) and Result.link_rotation.func(res)),
     ]
     total = best(lambda: chain.simulate(ScenarioInputs(sc)).summary)

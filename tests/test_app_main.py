@@ -1,6 +1,7 @@
 """app/main.py without a browser: user-derived text (scenario name/description, messages) reaches the
 page escaped (SECURITY.md); the validator's messages appear under the widget they name."""
 
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
@@ -66,10 +67,13 @@ def test_round_off_is_shown_as_zero_relative_to_the_largest_deflection():
 
     state = AppState()
     state.run_sync()
-    r = state.result  # Fig. 1: a spin about b₁ alone, x₁ is zero up to round-off
-    assert 0 < r.summary["peak_tip_x_m"] < 1e-12 * r.summary["peak_tip_y_m"]
+    r = state.result  # Fig. 1: a spin about b₁ alone, the x-plane stays at rest (x₁ exactly 0)
+    assert r.summary["peak_tip_x_m"] == 0.0
     text = _text(views.summary_html(r))
     assert "|x₁| 0 m" in text and f"|y₁| {r.summary['peak_tip_y_m']:.3g} m" in text
+    noisy = dataclasses.replace(r, tip_x=1e-16 * r.tip_y)  # x₁ at round-off, as a reference run gives
+    assert 0 < noisy.summary["peak_tip_x_m"] < 1e-12 * noisy.summary["peak_tip_y_m"]
+    assert "|x₁| 0 m" in _text(views.summary_html(noisy))
     assert views.shown(2e-9, 1.0) == "2e-09" and views.shown(-1e-9, 1.0) == "0" and views.shown(0.0, 0.0) == "0"
     from beam3d import Beam3D
     caption = Beam3D(state).caption.object  # the 3D view's caption at the peak

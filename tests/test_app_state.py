@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import io
 import pathlib
 import sys
 
@@ -27,6 +28,14 @@ def st():
     return s
 
 
+def assert_same_csv(shown: str, expected: str):
+    """The page's result arrives in windows (simulate_stream): the whole run's CSV to round-off."""
+    head, expected_head = shown.splitlines()[0], expected.splitlines()[0]
+    assert head == expected_head
+    rows = [np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1) for text in (shown, expected)]
+    np.testing.assert_allclose(rows[0], rows[1], rtol=1e-12, atol=1e-12)
+
+
 def test_state_module_does_not_import_panel():
     import subprocess
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import state; "
@@ -38,8 +47,8 @@ def test_state_module_does_not_import_panel():
 def test_opens_with_fig1_computed_exactly(st):
     ref = wispsim.simulate(wispsim.preset("fig1"))
     assert st.scenario == wispsim.preset("fig1")  # untouched widgets: bit-exact preset
-    assert st.csv_text() == ref.to_csv()
-    assert st.result.summary["peak_root_moment_Nm"] == ref.summary["peak_root_moment_Nm"]
+    assert_same_csv(st.csv_text(), ref.to_csv())
+    assert st.result.summary["peak_root_moment_Nm"] == pytest.approx(ref.summary["peak_root_moment_Nm"], rel=1e-12)
     assert st.omega1_deg_s == pytest.approx(1.0)
     assert st.url_query() == {"preset": "fig1"}
 
@@ -154,7 +163,7 @@ def test_upload_valid_file(st):
     assert st.load_upload(scn.to_json().encode(), "mine.json")
     assert st.preset == "custom" and st.scenario == scn  # the per-mode damping list is kept
     assert "ζ per mode" in st.damping_note
-    assert st.csv_text() == wispsim.simulate(scn).to_csv()
+    assert_same_csv(st.csv_text(), wispsim.simulate(scn).to_csv())
 
 
 @pytest.mark.parametrize("data", [

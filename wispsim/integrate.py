@@ -33,17 +33,16 @@ class DivergenceError(SimulationError):
     """The integration produced non-finite numbers."""
 
 
-def augmented_matrices(tb, n, inp, zeta, coords):
-    """A(t) of the augmented first-order system over the modal coordinates ``coords`` at evaluated
-    inputs ``inp`` = (omega, omega_dot, d, d_dot, d_ddot), stage ``n`` per row."""
+def augmented_matrices(tb, n, inp, zeta):
+    """A(t) of the augmented first-order system at evaluated inputs ``inp`` = (omega, omega_dot, d,
+    d_dot, d_ddot), stage ``n`` per row."""
     Kt, Dt, f = system_matrices(tb, n, *inp, zeta)
-    a = len(coords)
-    rows, cols = coords[:, None], coords[None, :]
-    A = np.zeros((len(f), 2 * a + 1, 2 * a + 1))
-    A[:, :a, a : 2 * a] = np.eye(a)
-    A[:, a : 2 * a, :a] = -Kt[:, rows, cols]
-    A[:, a : 2 * a, a : 2 * a] = -Dt[:, rows, cols]
-    A[:, a : 2 * a, 2 * a] = f[:, coords]
+    N, nu = f.shape
+    A = np.zeros((N, 2 * nu + 1, 2 * nu + 1))
+    A[:, :nu, nu : 2 * nu] = np.eye(nu)
+    A[:, nu : 2 * nu, :nu] = -Kt
+    A[:, nu : 2 * nu, nu : 2 * nu] = -Dt
+    A[:, nu : 2 * nu, 2 * nu] = f
     return A
 
 
@@ -226,39 +225,33 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return np.concatenate([s0[None, :], inner])
 
 
-def apply_switches(tb, E, stage, switch_after, coords):
+def apply_switches(tb, E, stage, switch_after):
     """Compose the re-projection (Eqs. 21-25) into the propagator of each step that ends at a switch."""
     at = np.flatnonzero(switch_after)
     if len(at) == 0:
         return E
-    a = len(coords)
+    nu = tb.nu
     P = np.where((switch_after[at] > 0)[:, None, None], tb.up[stage[at] - 1], tb.down[stage[at] - 1])
-    S = np.zeros((len(at), 2 * a + 1, 2 * a + 1))
-    S[:, :a, :a] = S[:, a : 2 * a, a : 2 * a] = P[:, coords[:, None], coords]
-    S[:, 2 * a, 2 * a] = 1.0
+    S = np.zeros((len(at), 2 * nu + 1, 2 * nu + 1))
+    S[:, :nu, :nu] = S[:, nu : 2 * nu, nu : 2 * nu] = P
+    S[:, 2 * nu, 2 * nu] = 1.0
     E[at] = S @ E[at]
     return E
 
 
-def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after, coords):
-    """Fast path over the modal coordinates ``coords`` (the others stay at rest: they must be
-    uncoupled from these and unforced, ``ScenarioInputs.moving_planes``). ``stage``: n of each step;
-    ``switch_after[i]``: 0, +1 or -1 switch at node i+1.
+def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
+    """Fast path. ``stage``: n of each step; ``switch_after[i]``: 0, +1 or -1 switch at node i+1.
 
     Returns the states at every node (len(nodes), 2 nu + 1), states at switch nodes taken after the switch.
     """
-    nu = tb.nu
-    keep = np.concatenate([coords, nu + coords, [2 * nu]])
     h = np.diff(nodes)
     in1, in2 = inputs(nodes[:-1] + GAUSS[0] * h, stage), inputs(nodes[:-1] + GAUSS[1] * h, stage)
     starts, run = distinct_runs(stage, h, *in1, *in2)
     both = np.concatenate([starts, len(h) + starts])
-    A = augmented_matrices(tb, stage[both % len(h)], [np.concatenate([a, b])[both] for a, b in zip(in1, in2)], zeta,
-                           coords)
+    A = augmented_matrices(tb, stage[both % len(h)], [np.concatenate([a, b])[both] for a, b in zip(in1, in2)], zeta)
     A1, A2 = A[: len(starts)], A[len(starts) :]
-    E = apply_switches(tb, step_exponentials(A1, A2, h[starts])[run], stage, switch_after, coords)
-    states = np.zeros((len(nodes), 2 * nu + 1))
-    states[:, keep] = propagate(E, s0[keep])
+    E = apply_switches(tb, step_exponentials(A1, A2, h[starts])[run], stage, switch_after)
+    states = propagate(E, s0)
     if not np.all(np.isfinite(states)):
         bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
         raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s (stage n = {stage[max(bad - 1, 0)]})")

@@ -86,6 +86,24 @@ class ModalTables:
         """Phi_n of Eq. 21: (2n, nu), x rows then y rows."""
         return np.vstack([self.A[n - 1, :n], self.B[n - 1, :n]])
 
+    def restricted(self, coords: np.ndarray) -> "ModalTables":
+        """The tables over the modal coordinates ``coords`` only (for a plane at rest left out,
+        ``ScenarioInputs.moving_planes``); these tables when that is all of them. Kept on this
+        object per coordinate set: a long chain's A and B are large."""
+        if len(coords) == self.nu:
+            return self
+        key = tuple(int(c) for c in coords)
+        kept = self.__dict__.setdefault("_restricted", {})
+        if key not in kept:
+            c = np.asarray(key)
+            per_mode = {f.name: getattr(self, f.name)[..., c] for f in fields(self)
+                        if f.name in ("omega", "A", "B", "A_sum", "B_sum", "A_h", "B_h")}
+            pairs = {f.name: getattr(self, f.name)[:, c[:, None], c] for f in fields(self)
+                     if f.name in ("R", "S", "T", "U", "E", "E_h", "up", "down")}
+            kept[key] = ModalTables(self.rho, self.EI, self.EJ, self.L, len(c), self.n_max, mass=self.mass,
+                                    mass_h=self.mass_h, mass_h2=self.mass_h2, **per_mode, **pairs)
+        return kept[key]
+
 
 def modal_sums(A: np.ndarray, B: np.ndarray, m: np.ndarray, L: float) -> dict:
     """Eqs. 10-17 for one n. A, B: (n, nu); m: (n,) masses m_1..m_n."""

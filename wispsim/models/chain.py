@@ -32,7 +32,10 @@ class Prepared(ChainStages):
         super().__init__(inputs)
         self.tb = tables(inputs.rho, inputs.EI, inputs.EJ, self.L, inputs.modes, self.plan.n_max)
         self.zeta = inputs.zeta
+        # The fast path works on the coordinates that can move (``ScenarioInputs.moving_planes``).
         self.coords = inputs.moving_coordinates(self.tb.nu)
+        self.moving = self.tb.restricted(self.coords)
+        self.moving_zeta = self.zeta[self.coords]
         omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
         self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
@@ -92,20 +95,30 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     nodes, stage, switch_after = _step_plan(prep)
     t_out = prep.t_out
     at = np.searchsorted(nodes, t_out)
-    nu = prep.tb.nu
-    s = prep.initial_state()
+    nu, a_ = prep.tb.nu, prep.moving.nu
+    s = prep.initial_state()[np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])]
     bounds = [0, len(t_out) - 1] if chunk_points is None else \
         sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
     first = True
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
-        states = integrate_magnus(prep.tb, stage[i0:i1], prep.inputs, prep.zeta, s, nodes[i0 : i1 + 1],
-                                  switch_after[i0:i1], prep.coords)
+        states = integrate_magnus(prep.moving, stage[i0:i1], prep.inputs, prep.moving_zeta, s, nodes[i0 : i1 + 1],
+                                  switch_after[i0:i1])
         s = states[-1]
         rows = at[a + (0 if first else 1) : b + 1] - i0
         times = t_out[a + (0 if first else 1) : b + 1]
         first = False
-        yield b / max(len(t_out) - 1, 1), outputs(prep, times, states[rows, :nu], states[rows, nu : 2 * nu], "fast")
+        result = outputs(prep, prep.moving, prep.moving_zeta, times, states[rows, :a_], states[rows, a_ : 2 * a_],
+                         "fast")
+        result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
+        yield b / max(len(t_out) - 1, 1), result
+
+
+def _all_coordinates(prep: Prepared, v: np.ndarray) -> np.ndarray:
+    """Modal coordinates of the moving planes placed among all nu (zeros for a plane at rest)."""
+    full = np.zeros((len(v), prep.tb.nu))
+    full[:, prep.coords] = v
+    return full
 
 
 def reference(prep: Prepared, **solver) -> Result:
@@ -116,16 +129,16 @@ def reference(prep: Prepared, **solver) -> Result:
                 for i in range(len(edges) - 1)]
     states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out, **solver)
     nu = prep.tb.nu
-    return outputs(prep, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
+    return outputs(prep, prep.tb, prep.zeta, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
 
 
-def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
-    """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment)."""
-    tb = prep.tb
+def outputs(prep: Prepared, tb, zeta, t_out, q, qd, method) -> Result:
+    """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment), from the modal
+    coordinates of ``tb`` (all of them, or those that move)."""
     n = prep.plan.stage(t_out)
     inputs = prep.inputs(t_out, n)
     omega, omega_dot, d, d_dot, d_ddot = inputs
-    qdd = modal_acceleration(tb, n, *inputs, prep.zeta, q, qd)
+    qdd = modal_acceleration(tb, n, *inputs, zeta, q, qd)
     M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
     x, y = particle_deflections(tb, n, q)
     length = prep.plan.kinematics(t_out)[0]
