@@ -60,11 +60,11 @@ class Result:
         for the beam its largest slope atan(|(x', y')|)."""
         if self.slope is not None:
             return self.slope
-        x = np.nan_to_num(self.x_particles)
-        y = np.nan_to_num(self.y_particles)
-        dx = x - np.concatenate([x[:, 1:], np.zeros((len(x), 1))], axis=1)
-        dy = y - np.concatenate([y[:, 1:], np.zeros((len(y), 1))], axis=1)
-        return np.arctan(np.hypot(dx, dy).max(axis=1) / self.link_length)
+        x, y = self.x_particles, self.y_particles
+        inner = np.hypot(x[:, :-1] - x[:, 1:], y[:, :-1] - y[:, 1:])  # links P_k P_k+1, k < n (NaN beyond)
+        last = np.arange(len(x)), np.asarray(self.n_links) - 1
+        root = np.hypot(x[last], y[last])  # the link P_n P_n+1, P_n+1 on the axis
+        return np.arctan(np.fmax(np.fmax.reduce(inner, axis=1, initial=0.0), root) / self.link_length)
 
     def shape(self, i: int) -> np.ndarray:
         """Positions (n+2, 3) of P_1..P_{n+2} in b1 b2 b3 at output i; z from the exact link constraint."""
