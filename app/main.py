@@ -277,14 +277,18 @@ class Controls:
     def top(self):
         return pn.Column(self.field("preset"), pn.Row(self.reset), self.description, sizing_mode="stretch_width")
 
-    def card(self, key):
-        """Sidebar card ``key`` of CARDS, its widgets made now."""
-        title, fields = CARDS[key]
-        for pname in fields:
-            if pname != NOTE:
+    def make(self, key):
+        """The widgets of sidebar card ``key`` of CARDS (once)."""
+        for pname in CARDS[key][1]:
+            if pname != NOTE and pname not in self.widgets:
                 self._make(pname)
         self._on_visibility()
         self._on_errors()
+
+    def card(self, key):
+        """Sidebar card ``key`` of CARDS, its widgets made now if they were not."""
+        self.make(key)
+        title, fields = CARDS[key]
         return pn.Card(*[self.damping_note if p == NOTE else self.field(p) for p in fields], title=title,
                        collapsed=key == "advanced", sizing_mode="stretch_width")
 
@@ -316,16 +320,17 @@ def _own_scroll(tab):
 # session of the server waits (benchmarks/bench_dashboard.py measures how long). So a page is built
 # in parts, and the loop answers others in between.
 
-def _in_turns(steps):
+def _in_turns(steps, below_the_fold=()):
     """Run ``steps`` one per turn of the server's event loop right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
-    the pull reach it as patches, connect_at_pull.py); all at once where there is no server session
-    (a test building the app). After Panel's onload instead, a page opened ~1.5x slower (measured
-    as in benchmarks/bench_dashboard.py)."""
+    the pull reach it as patches, connect_at_pull.py), and ``below_the_fold`` the same way once the
+    browser has drawn the page (Panel's onload): the browser pulls and draws a smaller page first.
+    All at once where there is no server session (a test building the app). With every part after
+    onload, a page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py)."""
     doc = pn.state.curdoc
     if doc is None or doc.session_context is None:
-        for step in steps:
+        for step in [*steps, *below_the_fold]:
             step()
         return
     pending = list(steps)
@@ -336,7 +341,15 @@ def _in_turns(steps):
         if pending:
             doc.add_next_tick_callback(next_step)
 
+    def drawn():
+        idle = not pending
+        pending.extend(below_the_fold)
+        if idle and pending:
+            doc.add_next_tick_callback(next_step)
+
     doc.add_next_tick_callback(next_step)
+    if below_the_fold:
+        pn.state.onload(drawn)
 
 
 def _build_on_first_view(tabs: pn.Tabs, builders: dict):
@@ -400,6 +413,18 @@ def create_app():
         if state.running:
             status.object = f"computing… {100 * state.progress:.0f} %"
 
+    # the parts of the page made in later turns (below) that on_result updates once they exist
+    parts: dict = {}
+    frames = {"stride": 1.0, "setting": False}  # Player frame -> output index (at most PLAYER_FRAMES)
+
+    def show_in_player(r):
+        frames["stride"], last = _player_frames(len(r.t))
+        frames["setting"] = True
+        try:  # the state put the cursor at the peak tip deflection
+            parts["player"].param.update(end=last, value=int(round(state.cursor / frames["stride"])))
+        finally:
+            frames["setting"] = False
+
     def on_result(*_):
         summary.object = summary_html(state.result)
         r = state.result
@@ -407,86 +432,101 @@ def create_app():
             status.object = (f"<b>{html.escape(r.scenario.data['name'])}</b> · {len(r.t)} outputs to t = {r.t[-1]:.0f} s · "
                              f"solver {1000 * r.compute_time_s:.0f} ms · server update "
                              f"<span class='ws-server-ms'>{1000 * state.last_latency_s:.0f}</span> ms")
-            frames["stride"], last = _player_frames(len(r.t))
-            frames["setting"] = True
-            try:  # the state put the cursor at the peak tip deflection
-                player.param.update(end=last, value=int(round(state.cursor / frames["stride"])))
-            finally:
-                frames["setting"] = False
-            dl_csv.filename = f"{state.file_stem()}.csv"
-            dl_json.filename = f"{state.file_stem()}.json"
-            dl_report.filename = f"{state.file_stem()}-report.html"
+            if "player" in parts:
+                show_in_player(r)
+            for dl, suffix in parts.get("downloads", ()):
+                dl.filename = f"{state.file_stem()}{suffix}"
             sync_url()
 
     state.param.watch(on_message, ["message", "message_kind"])
     state.param.watch(on_progress, ["progress", "running"])
     state.param.watch(on_result, "result")  # first: the numbers reach the browser before the plots
 
-    beam = Beam3D(state, height=430)
+    # ---- plots, 3D view and player ----------------------------------------------------------
+    # side by side while both get their minimum width, else the 3D view below the plots
+    plots_row = pn.Row(sizing_mode="stretch_width", styles={"flex-wrap": "wrap"})
 
-    # ---- player / 3D controls -------------------------------------------------------------------
-    # the Player steps through at most PLAYER_FRAMES frames of the run; frame -> output index
-    stride, last = _player_frames(len(state.result.t) if state.result is not None else 2)
-    frames = {"stride": stride, "setting": False}
-    player = pn.widgets.Player(label="time", css_classes=["ws-player"], start=0, end=last,
-                               value=int(round(state.cursor / stride)), interval=120, loop_policy="loop",
-                               show_loop_controls=False, show_value=False, sizing_mode="stretch_width", height=60,
-                               scale_buttons=0.8)
+    def add_plots():  # the figures are the page's largest part: made in a turn of their own
+        parts["plots"] = plots = TracePlots(state)
+        traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
+        plots_row.append(pn.Column(traces, sizing_mode="stretch_width",
+                                   styles={"flex": "58 1 460px", "min-width": "0"}))
 
-    def on_player(event):
-        if not frames["setting"] and state.result is not None:
-            state.cursor = min(int(round(event.new * frames["stride"])), len(state.result.t) - 1)
+    def add_view3d():
+        beam = Beam3D(state, height=430)
+        parts["player"] = player = pn.widgets.Player(
+            label="time", css_classes=["ws-player"], start=0, end=1, value=0, interval=120, loop_policy="loop",
+            show_loop_controls=False, show_value=False, sizing_mode="stretch_width", height=60, scale_buttons=0.8)
+        if state.result is not None:
+            show_in_player(state.result)
 
-    player.param.watch(on_player, "value")
+        def on_player(event):
+            if not frames["setting"] and state.result is not None:
+                state.cursor = min(int(round(event.new * frames["stride"])), len(state.result.t) - 1)
 
-    exaggeration = pn.widgets.FloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
-                                          value=state.exaggeration, sizing_mode="stretch_width")
-    exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
+        player.param.watch(on_player, "value")
+        exaggeration = pn.widgets.FloatSlider(label="Deflection exaggeration (×)", start=1, end=100, step=1,
+                                              value=state.exaggeration, sizing_mode="stretch_width")
+        exaggeration.param.watch(lambda e: setattr(state, "exaggeration", float(e.new)), "value_throttled")
+        view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
+        plots_row.append(pn.Column(view3d, sizing_mode="stretch_width",
+                                   styles={"flex": "42 1 330px", "min-width": "0"}))
 
     # ---- compare --------------------------------------------------------------------------------
-    pin_btn = pn.widgets.Button(label="Pin this run", button_type="default", css_classes=["ws-pin"])
-    clear_btn = pn.widgets.Button(label="Clear pins", button_type="default")
-    nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning", css_classes=["ws-nl"])
-    nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
-    zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
-    beam_box = pn.widgets.Checkbox(label="overlay the continuous beam", value=state.overlay_beam, margin=(12, 10),
-                                   css_classes=["ws-overlay-beam"], disabled=state.model != "linear")
-    beam_box.param.watch(lambda e: setattr(state, "overlay_beam", e.new), "value")
-    state.param.watch(lambda e: setattr(beam_box, "disabled", e.new != "linear"), "model")
-    pin_btn.on_click(lambda e: state.pin())
-    clear_btn.on_click(lambda e: state.clear_pins())
+    def add_compare():
+        pin_btn = pn.widgets.Button(label="Pin this run", button_type="default", css_classes=["ws-pin"])
+        clear_btn = pn.widgets.Button(label="Clear pins", button_type="default")
+        nl_btn = pn.widgets.Button(label="Check with nonlinear model", button_type="warning", css_classes=["ws-nl"])
+        nl_msg = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
+        zoom_M = pn.widgets.Checkbox(label="fit M axis to the curve", value=False, margin=(12, 10))
+        zoom_M.param.watch(lambda e: parts["plots"].set_zoom_M(e.new), "value")
+        beam_box = pn.widgets.Checkbox(label="overlay the continuous beam", value=state.overlay_beam,
+                                       margin=(12, 10), css_classes=["ws-overlay-beam"],
+                                       disabled=state.model != "linear")
+        beam_box.param.watch(lambda e: setattr(state, "overlay_beam", e.new), "value")
+        state.param.watch(lambda e: setattr(beam_box, "disabled", e.new != "linear"), "model")
+        pin_btn.on_click(lambda e: state.pin())
+        clear_btn.on_click(lambda e: state.clear_pins())
 
-    async def run_nonlinear(_):
-        await state.check_nonlinear()
+        async def run_nonlinear(_):
+            await state.check_nonlinear()
 
-    nl_btn.on_click(run_nonlinear)
-    state.param.watch(lambda e: setattr(nl_msg, "object", html.escape(e.new or "")), "nonlinear_message")
-    state.param.watch(lambda e: setattr(nl_btn, "loading", e.new), "nonlinear_running")
+        nl_btn.on_click(run_nonlinear)
+        state.param.watch(lambda e: setattr(nl_msg, "object", html.escape(e.new or "")), "nonlinear_message")
+        state.param.watch(lambda e: setattr(nl_btn, "loading", e.new), "nonlinear_running")
+        single.extend([pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width",
+                              styles={"flex-wrap": "wrap"}), nl_msg, status])
 
     # ---- files ----------------------------------------------------------------------------------
-    dl_csv = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.csv_text()), filename="wispsim-fig1.csv",
-                                     label="Download results (CSV)", button_type="primary", css_classes=["ws-dl-csv"],
-                                     sizing_mode="stretch_width")
-    dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
-                                      filename="wispsim-fig1.json", label="Download scenario (JSON)",
-                                      button_type="default", css_classes=["ws-dl-json"], sizing_mode="stretch_width")
-    async def report_file():
-        return io.StringIO(await report_html_off_loop(state))
+    def files_card():
+        stem = state.file_stem()
+        dl_csv = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.csv_text()), filename=f"{stem}.csv",
+                                         label="Download results (CSV)", button_type="primary",
+                                         css_classes=["ws-dl-csv"], sizing_mode="stretch_width")
+        dl_json = pn.widgets.FileDownload(callback=lambda: io.StringIO(state.scenario_json()),
+                                          filename=f"{stem}.json", label="Download scenario (JSON)",
+                                          button_type="default", css_classes=["ws-dl-json"],
+                                          sizing_mode="stretch_width")
 
-    dl_report = pn.widgets.FileDownload(callback=report_file,
-                                        filename="wispsim-fig1-report.html", label="Download report (HTML)",
-                                        button_type="default", css_classes=["ws-dl-report"],
-                                        sizing_mode="stretch_width")
-    upload = pn.widgets.FileInput(accept=".json,application/json", multiple=False, sizing_mode="stretch_width",
-                                  css_classes=["ws-upload"],
-                                  label="upload")
+        async def report_file():
+            return io.StringIO(await report_html_off_loop(state))
 
-    def on_upload(event):
-        if event.new is None:
-            return
-        state.load_upload(event.new, upload.filename or "upload")
+        dl_report = pn.widgets.FileDownload(callback=report_file, filename=f"{stem}-report.html",
+                                            label="Download report (HTML)", button_type="default",
+                                            css_classes=["ws-dl-report"], sizing_mode="stretch_width")
+        parts["downloads"] = [(dl_csv, ".csv"), (dl_json, ".json"), (dl_report, "-report.html")]
+        upload = pn.widgets.FileInput(accept=".json,application/json", multiple=False, sizing_mode="stretch_width",
+                                      css_classes=["ws-upload"], label="upload")
 
-    upload.param.watch(on_upload, "value")
+        def on_upload(event):
+            if event.new is None:
+                return
+            state.load_upload(event.new, upload.filename or "upload")
+
+        upload.param.watch(on_upload, "value")
+        return pn.Card(dl_csv, dl_json, dl_report, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
+                                                                stylesheets=[CSS], css_classes=["ws-note"]),
+                       upload, title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
 
     # ---- URL ------------------------------------------------------------------------------------
     def sync_url():
@@ -506,12 +546,6 @@ def create_app():
         return library.panel
 
     # ---- layout ---------------------------------------------------------------------------------
-    files_card = pn.Card(dl_csv, dl_json, dl_report, pn.pane.HTML("<b>Upload a scenario JSON</b> (≤ 1 MB)",
-                                                      stylesheets=[CSS], css_classes=["ws-note"]), upload,
-                         title="Files: download / upload", sizing_mode="stretch_width", collapsed=False)
-    view3d = pn.Column(beam.caption, beam.pane, player, exaggeration, sizing_mode="stretch_width", margin=0)
-    # side by side while both get their minimum width, else the 3D view below the plots
-    plots_row = pn.Row(sizing_mode="stretch_width", styles={"flex-wrap": "wrap"})
     single = pn.Column(pn.Row(progress, sizing_mode="stretch_width"), summary, plots_row, sizing_mode="stretch_width")
     # inactive tabs are laid out (visibility: hidden): each tab scrolls its own overflow, so a wide
     # hidden tab cannot make the page scroll sideways in a narrow window
@@ -538,24 +572,20 @@ def create_app():
         header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
 
-    def add_plots():  # the figures are the page's largest part: made in a turn of their own
-        plots = TracePlots(state)
-        zoom_M.param.watch(lambda e: plots.set_zoom_M(e.new), "value")
-        traces = pn.Column(*plots.panes, sizing_mode="stretch_width", margin=0)
-        plots_row.append(pn.Column(traces, sizing_mode="stretch_width",
-                                   styles={"flex": "58 1 460px", "min-width": "0"}))
-
+    # the page in parts, one per turn of the event loop; each card's widgets in a turn before it
     _in_turns([
         lambda: sidebar.append(controls.card("spin")),  # first: a bokeh.client session finds ω1 in the pulled page
         add_plots,
-        lambda: plots_row.append(pn.Column(view3d, sizing_mode="stretch_width",
-                                           styles={"flex": "42 1 330px", "min-width": "0"})),
+        add_view3d,
+    ], below_the_fold=[
+        lambda: controls.make("deployment"),
         lambda: sidebar.append(controls.card("deployment")),
-        lambda: single.extend([pn.Row(pin_btn, clear_btn, zoom_M, beam_box, nl_btn, sizing_mode="stretch_width",
-                                      styles={"flex-wrap": "wrap"}), nl_msg, status]),
+        add_compare,
+        lambda: controls.make("model"),
+        lambda: sidebar.append(controls.card("model")),
         lambda: single.append(_limits_card(state)),
-        lambda: sidebar.append(controls.card("model")),  # below the fold
-        lambda: sidebar.extend([controls.card("advanced"), files_card]),
+        lambda: controls.make("advanced"),
+        lambda: sidebar.extend([controls.card("advanced"), files_card()]),
     ])
     on_message()
     on_result()
