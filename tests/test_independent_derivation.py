@@ -28,7 +28,7 @@ import pytest
 from scipy.optimize import brentq
 
 from wispsim import Scenario, simulate
-from wispsim.deployment import plan
+from wispsim.deployment import DeploymentError, plan
 from wispsim.inputs import output_times
 from wispsim.motion import SpinHistory
 
@@ -157,6 +157,20 @@ def test_deployment_kinematics_stages_and_switches_are_the_profile_formulas(name
     step, k = (1 if dep["operation"] == "extrude" else -1), np.arange(1, len(p.switch_times) + 1)
     np.testing.assert_array_equal(p.stage(p.switch_times), p.n_initial + step * k)  # at a switch: after it
     np.testing.assert_array_equal(p.stage(p.switch_times - 1e-6 * D), p.n_initial + step * (k - 1))
+
+
+@pytest.mark.parametrize("dep, shortest", [
+    ({"operation": "extrude", "initial_length_m": 4.0, "final_length_m": 30.0}, "deployment.initial_length_m"),
+    ({"operation": "retract", "initial_length_m": 30.0, "final_length_m": 4.0}, "deployment.final_length_m"),
+    ({"operation": "fixed", "initial_length_m": 4.0, "final_length_m": 30.0}, "deployment.initial_length_m")])
+def test_a_link_up_to_the_shortest_outside_length(dep, shortest):
+    """0 < L <= min(l0, lf): L = 4 m is allowed, 4.5 m refused naming the link and the shorter length."""
+    d = Scenario.from_dict({"deployment": dep, "chain": {"link_length_m": 1.0}}).deployment
+    assert plan(d, 4.0).n_initial >= 1
+    with pytest.raises(DeploymentError) as err:
+        plan(d, 4.5)
+    assert err.value.field == "chain.link_length_m"
+    assert "4.5 m" in str(err.value) and f"({shortest})" in str(err.value)
 
 
 def test_a_fixed_length_ignores_the_final_length():
