@@ -173,6 +173,36 @@ def test_a_link_up_to_the_shortest_outside_length(dep, shortest):
     assert "4.5 m" in str(err.value) and f"({shortest})" in str(err.value)
 
 
+PAPER = {"operation": "extrude", "initial_length_m": 10.0, "final_length_m": 20.0, "profile": "paper",
+         "v_max_m_s": 0.133, "t_max_s": 1500.0, "duration_s": None, "paper_offset_s": None, "hold_s": 0.0}
+
+
+@pytest.mark.parametrize("change, field, words", [
+    ({"final_length_m": 10.0}, "deployment.final_length_m", "value 10 m must be greater than initial_length_m = 10 m"),
+    ({"final_length_m": 8.0}, "deployment.final_length_m", "value 8 m must be greater than initial_length_m = 10 m"),
+    ({"operation": "retract", "final_length_m": 10.0}, "deployment.final_length_m",
+     "value 10 m must be less than initial_length_m = 10 m for a retraction"),
+    ({"operation": "retract", "final_length_m": 12.0}, "deployment.final_length_m", "value 12 m must be less than"),
+    ({"duration_s": 1600.0}, "deployment.duration_s", "value 1600 s is longer than the paper profile lasts (t_max_s = 1500 s)"),
+    ({"paper_offset_s": 1500.0}, "deployment.paper_offset_s", "value 1500 s must be less than t_max_s = 1500 s"),
+    ({"paper_offset_s": 600.0, "duration_s": 1000.0}, "deployment.duration_s",
+     "value 1000 s is longer than the paper profile lasts (t_max_s - offset = 900 s)"),
+    ({"v_max_m_s": 0.005}, "deployment.v_max_m_s", "v_max = 0.005 m/s and t_max_s = 1500 s covers only 5.625 m, "
+     "never reaching the 10 m from 10 m to 20 m"),
+])
+def test_the_plan_refuses_what_its_profile_cannot_do(change, field, words):
+    """Each refusal names the field, the value and the limit (the paper profile covers 3/4 v T_max)."""
+    with pytest.raises(DeploymentError) as err:
+        plan({**PAPER, **change})
+    assert err.value.field == field and words in str(err.value)
+
+
+def test_a_plan_without_a_link_length_has_no_stages():
+    p = plan(PAPER)
+    assert p.link_length is None and p.n_initial == p.n_final == 0 and p.switch_times.size == 0
+    assert p.final_length == 20.0
+
+
 def test_a_fixed_length_ignores_the_final_length():
     """operation = fixed: final_length_m plays no part (here shorter than the link: no error)."""
     s = Scenario.from_dict({"deployment": {"operation": "fixed", "initial_length_m": 20.0, "final_length_m": 3.0},
