@@ -23,12 +23,12 @@ from wispsim.models import beam, chain
 from wispsim.models.chain import Prepared, reference
 
 
-def best_of(fn, repeats):
+def best_of(fn, repeats, clock=time.perf_counter):
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         out = fn()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return min(times), out
 
 
@@ -64,7 +64,7 @@ def frontier(quick: bool) -> list[dict]:
               for nu in FRONTIER_MODES]
     for model, label, module, sc in cases:
         module.simulate(ScenarioInputs(sc))
-        t, r = best_of(lambda: module.simulate(ScenarioInputs(sc)), 3 if quick else 15)
+        t, r = best_of(lambda: module.simulate(ScenarioInputs(sc)), 3 if quick else 15, time.process_time)
         s = r.summary
         rows.append({"model": model, "setting": label, "ms": t * 1e3, "peak_y1_m": s["peak_tip_y_m"],
                      "peak_M_Nm": s["peak_root_moment_Nm"], "error_y1": s["peak_tip_y_m"] / y_conv - 1,
@@ -171,9 +171,11 @@ def write_docs(report):
              "| measurement | result |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
     lines += ["", "How: Eq. 26 is linear between switches; the fast path takes fourth-order Magnus steps "
               "(exact for frozen coefficients; the step, at most 1 s, follows the inputs' timescale and "
-              "at most 40 rad of phase of the fastest kept mode), computes "
-              "all step exponentials in one vectorised scaling-and-squaring call and reuses them over a held "
-              "length; modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
+              "at most 40 rad of phase of the fastest kept mode), balances each exponent per oscillator, "
+              "computes all step exponentials in one vectorised scaling-and-squaring call and reuses them over "
+              "a held length, and forms the states in blocks of 32 steps; a plane that stays at rest (a spin "
+              "normal to the boom, as in Figs. 1 and 2) is left out (docs/model.md, 'Numerical integration'); "
+              "modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
               "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "
               "[dashboard-latency.md](dashboard-latency.md), from `benchmarks/bench_dashboard.py`."]
     lines += frontier_section(report)
@@ -186,12 +188,13 @@ def frontier_section(report) -> list[str]:
     beam4, chain5, chain025 = by[("continuum", "nu = 4")], by[("chain", "L = 5 m")], by[("chain", "L = 0.25 m")]
     y_conv, m_conv = report["frontier_converged"]
     out = ["", "## Accuracy against time: the chain and the continuous beam (Fig. 1)", "",
-           "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`), warm, best of N, in one run. Error of "
+           "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`), warm, CPU time of the process (less "
+           "sensitive to other jobs than wall time), best of N, in one run. Error of "
            f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
            f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
            "A chain run through `wispsim.simulate` also runs the beam once for its `discretization_error`. "
            f"Load average at the end of these runs: {report['frontier_load']:.1f} on {os.cpu_count()} cores.", "",
-           "| model | setting | time (ms) | peak y1 error | peak M error |", "|---|---|---|---|---|"]
+           "| model | setting | CPU time (ms) | peak y1 error | peak M error |", "|---|---|---|---|---|"]
     out += [f"| {r['model']} | {r['setting']} | {r['ms']:.2f} | {100 * r['error_y1']:+.3f} % | {100 * r['error_M']:+.3f} % |"
             for r in rows]
     out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms; the chain at L = 5 m takes "
