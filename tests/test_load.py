@@ -35,24 +35,21 @@ pytestmark = pytest.mark.slow
 
 
 MAX_CLEANUP_GROWTH = 1.3  # RSS after round 2's cleanup / after round 1's
-MAX_LOST_UPDATES = 0.02  # of all updates: the open lost-update defect (test docstring), ~0.2-0.5 % measured
-LOST_UPDATE = re.compile(r"round \d+ session \d+: update to ω1 = [\d.]+ timed out after [\d.]+ s")
 
 
 def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
     """A busy team: 20 sessions, each changing omega1 every 5 s, two rounds: no disconnect or error
-    banner, memory levels off, as in docs/docker.md ("Capacity / scale-out"). An open defect, cause
-    not yet found: about one update in 200-500 never reaches its summary (1 of 219 at think 5 s, 2
-    of 458 at 0.5 s); allowed up to MAX_LOST_UPDATES of them so that any other loss still fails."""
+    banner, memory levels off, as in docs/docker.md ("Capacity / scale-out"). Every update reaches its
+    summary: before app/panel_writes.py about one in 200-500 was left in Panel's write queue and timed
+    out."""
     report = lt.run(sessions=20, duration=30.0, rounds=2, max_updates=200, update_timeout=120.0, think_s=5.0,
                     check_ms=1000, lifetime_ms=3000, num_threads=0)  # the image's default
     text = lt.format_report(report)
     print("\n" + text)
     (tmp_path / "load-report.json").write_text(json.dumps(report, indent=2))
 
-    lost = [e for e in report["error_messages"] if LOST_UPDATE.fullmatch(e)]
-    assert report["errors"] == len(lost) and len(lost) <= MAX_LOST_UPDATES * report["updates"], text
-    assert report["updates_per_session_min"] >= 1 or lost, text  # a session may lose its first update
+    assert report["errors"] == 0, text
+    assert report["updates_per_session_min"] >= 1, text
     assert report["sessions_left_after_cleanup"] == 0, text
     first, second = report["rss_after_cleanup_by_round_mib"]
     assert second <= MAX_CLEANUP_GROWTH * first, text
