@@ -203,6 +203,15 @@ def test_a_plan_without_a_link_length_has_no_stages():
     assert p.final_length == 20.0
 
 
+def test_a_retraction_within_two_links_keeps_one_free_particle():
+    """l0 in (L, 2L]: the retraction starts with n = 1 (d = r + l0 - L) and never switches."""
+    d = Scenario.from_dict({"deployment": {"operation": "retract", "initial_length_m": 8.0, "final_length_m": 5.0,
+                                           "profile": "smooth", "duration_s": 10.0},
+                            "chain": {"link_length_m": 5.0, "modes": 2}}).deployment
+    p = plan(d, 5.0)
+    assert p.n_initial == ec.first_stage("retract", 8.0, 5.0) == 1 and p.switch_times.size == 0
+
+
 def test_a_fixed_length_ignores_the_final_length():
     """operation = fixed: final_length_m plays no part (here shorter than the link: no error)."""
     s = Scenario.from_dict({"deployment": {"operation": "fixed", "initial_length_m": 20.0, "final_length_m": 3.0},
