@@ -175,11 +175,9 @@ def balancing(X: np.ndarray) -> np.ndarray:
 EXPM_CHUNK = 512  # matrices per expm_batch call: its nine work arrays then stay in a core's L2 cache
 
 
-def step_exponentials(A1, A2, h):
-    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps
-    (the callers pass distinct steps only: ``distinct_runs``). Each exponent is balanced first
-    (``balancing``): exp(X) = D exp(D^-1 X D) D^-1, exact."""
-    X = magnus_exponents(A1, A2, h)
+def exponentials(X: np.ndarray) -> np.ndarray:
+    """exp of each Magnus exponent of a stack (overwritten), each balanced first (``balancing``):
+    exp(X) = D exp(D^-1 X D) D^-1, exact."""
     nu = (X.shape[-1] - 1) // 2
     q, v, one = slice(0, nu), slice(nu, 2 * nu), 2 * nu
     c = balancing(X)
@@ -196,6 +194,12 @@ def step_exponentials(A1, A2, h):
     E[:, v, v] *= row / col
     E[:, v, one] *= c
     return E
+
+
+def step_exponentials(A1, A2, h):
+    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps
+    (the callers pass distinct steps only: ``distinct_runs``)."""
+    return exponentials(magnus_exponents(A1, A2, h))
 
 
 PROPAGATION_BLOCK = 32

@@ -15,9 +15,10 @@ from scipy.integrate import solve_ivp
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, distinct_runs, propagate,
-                         small_matmul, step_exponentials, step_nodes)
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, distinct_runs, magnus_exponents,
+                         propagate, small_matmul, step_nodes)
 from ..motion import SpinHistory
+from ..propagators import SmoothPropagators
 from ..result import Result
 from ..scenario import MAX_LENGTH_M, Scenario
 
@@ -72,6 +73,13 @@ class Prepared:
         if plan.operation != "fixed":
             scales.append(plan.t_end if plan.profile == "smooth" else plan.t_max)
         return float(min(scales))
+
+    def coefficient_timescale(self, t) -> np.ndarray:
+        """Time over which Eq. B5's coefficients change shape at t: the inputs' timescale, and
+        l / |l_dot| (they depend on 1 / l, e.g. Omega ~ 1 / l^2)."""
+        length, l_dot, _ = self.base.length(t)
+        with np.errstate(divide="ignore"):
+            return np.minimum(self.input_timescale(), length / np.abs(l_dot))
 
     def time_functions(self, t):
         """omega, omega_dot (N, 3), l, l_dot, l_ddot (N,) at times t."""
@@ -163,21 +171,29 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     a_ = len(act)
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
+    h = np.diff(nodes)
+    sc = prep.scalars(prep.time_functions(np.concatenate([nodes[:-1] + GAUSS[0] * h, nodes[:-1] + GAUSS[1] * h])))
+    starts, run = distinct_runs(h, sc[: len(h)], sc[len(h) :])
+
+    def exponents(idx):
+        steps = starts[idx]
+        return magnus_exponents(prep.augmented(sc[steps]), prep.augmented(sc[len(h) + steps]), h[steps])
+
+    t0 = nodes[:-1][starts]
+    propagators = SmoothPropagators(exponents, t0, h[starts], np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
     bounds = [0, len(t_out) - 1] if chunk_points is None else \
         sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
     first = True
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
-        seg = nodes[i0 : i1 + 1]
-        h = np.diff(seg)
-        sc = prep.scalars(prep.time_functions(np.concatenate([seg[:-1] + GAUSS[0] * h, seg[:-1] + GAUSS[1] * h])))
-        starts, run = distinct_runs(h, sc[: len(h)], sc[len(h) :])
-        A1, A2 = prep.augmented(sc[starts]), prep.augmented(sc[len(h) + starts])
-        E = step_exponentials(A1, A2, h[starts])[run]
-        states = propagate(E, s)
+        if i1 > i0:
+            lo, hi = run[i0], run[i1 - 1] + 1
+            states = propagate(propagators(lo, hi)[run[i0:i1] - lo], s)
+        else:
+            states = s[None, :]
         if not np.all(np.isfinite(states)):
             bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-            raise DivergenceError(f"non-finite state at t = {seg[bad]:.6g} s")
+            raise DivergenceError(f"non-finite state at t = {nodes[i0 + bad]:.6g} s")
         s = states[-1]
         rows = at[a + (0 if first else 1) : b + 1] - i0
         times = t_out[a + (0 if first else 1) : b + 1]
