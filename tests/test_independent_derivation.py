@@ -197,6 +197,16 @@ def test_the_plan_refuses_what_its_profile_cannot_do(change, field, words):
     assert err.value.field == field and words in str(err.value)
 
 
+def test_profile_durations_at_their_limits():
+    """The smooth profile without a duration lasts the paper's 1387 s; a paper duration equal to
+    t_max_s is allowed (the extrusion then runs Eq. 34 from tau = 0 to T_max)."""
+    smooth = plan({**PAPER, "profile": "smooth"})
+    assert smooth.t_end == 1387.0 and smooth.v == pytest.approx(2 * 10.0 / 1387.0, rel=1e-15)
+    full = plan({**PAPER, "duration_s": 1500.0})
+    assert full.t_end == 1500.0 and full.offset == 0.0
+    assert full.v == pytest.approx(10.0 / covered_paper("extrude", 1500.0, 1.0, 1500.0, 0.0), rel=1e-12)
+
+
 def test_a_plan_without_a_link_length_has_no_stages():
     p = plan(PAPER)
     assert p.link_length is None and p.n_initial == p.n_final == 0 and p.switch_times.size == 0

@@ -181,8 +181,7 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
             if retract:
                 offset = 0.0
             else:
-                v_for_reverse = dep["v_max_m_s"] if duration is None else _fit_v(distance, duration, T, 0.0, True)
-                d_ret = duration if duration is not None else _solve_end(distance, v_for_reverse, T, 0.0, True)
+                d_ret = duration if duration is not None else _solve_end(distance, dep["v_max_m_s"], T, 0.0, True)
                 offset = T - d_ret
         if offset >= T:
             raise DeploymentError("deployment.paper_offset_s", f"value {offset:g} s must be less than "
