@@ -35,7 +35,7 @@ from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 import panel_writes  # noqa: E402
 import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
-import connect_at_pull  # noqa: E402,F401
+import panel_patches  # noqa: E402,F401
 
 log = logging.getLogger("wispsim.app")
 
@@ -324,7 +324,7 @@ def _in_turns(steps, below_the_fold=()):
     """Run ``steps`` one per turn of the server's event loop right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
-    the pull reach it as patches, connect_at_pull.py), and ``below_the_fold`` the same way once the
+    the pull reach it as patches, panel_patches.py), and ``below_the_fold`` the same way once the
     browser has drawn the page (Panel's onload): the browser pulls and draws a smaller page first.
     All at once where there is no server session (a test building the app). With every part after
     onload, a page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py)."""
@@ -408,6 +408,8 @@ def create_app():
         banner.visible = bool(state.message)
 
     def on_progress(*_):
+        if state.running and state.progress == 0.0:
+            return  # shown from the first window on: most runs end before it, and the bar would flicker
         progress.param.update(value=int(round(100 * state.progress)),
                               bar_color="info" if state.running else "success")
         if state.running:

@@ -1,24 +1,33 @@
-"""A session counts as connected, for Panel, from the moment its browser pulls the document.
+"""Corrections to Panel 1.9.4 (the version in requirements.lock) for a server many sessions share.
 
-Panel (1.9.4) drops the model changes made under ``hold`` while a session is not yet connected,
-since the document "is serialized in full once the session connects" (panel.io.document), but it
-marks the session connected only when the browser reports the document rendered (Bokeh's
-DocumentReady, up to seconds after the pull). A change in between, such as a part of the page
-built in its own turn of the event loop (main.py) or the first update of a run, never reached that
-browser: cards missing from the sidebar, and bokeh.client sessions of benchmarks/load_test.py
-failing on patches that name models they never received. From the pull on, every change goes out
-as a patch after the pulled document, which already holds the changes made before it.
+* A session counts as connected from the moment its browser pulls the document. Panel drops the
+  model changes made under ``hold`` while a session is not yet connected, since the document "is
+  serialized in full once the session connects" (panel.io.document), but it marks the session
+  connected only when the browser reports the document rendered (Bokeh's DocumentReady, up to
+  seconds after the pull). A change in between, such as a part of the page built in its own turn of
+  the event loop (main.py) or the first update of a run, never reached that browser: cards missing
+  from the sidebar, and bokeh.client sessions of benchmarks/load_test.py failing on patches that
+  name models they never received. From the pull on, every change goes out as a patch after the
+  pulled document, which already holds the changes made before it.
+* A property change works out the component's design (its stylesheets) only when the change is to
+  its stylesheets, the one case that uses it. Panel did it for every change, resolving the theme's
+  two CSS file names on disk each time: 10-13 % of the server's time in the load test
+  (benchmarks/load_test.py, sampled with py-spy).
+* An absolute file name held by a ``param.Filename`` is resolved on disk once: an HTML pane's
+  update still works out its design, and there the theme's CSS names took 90 % of the time.
 """
 
 from __future__ import annotations
 
+import os
+
 from bokeh.server.session import ServerSession, _needs_document_lock
 from panel.io.state import state
+from panel.reactive import Reactive
+from param.parameters import Filename
 
 
-def _install():
-    if getattr(ServerSession._handle_pull, "wispsim_connects", False):
-        return
+def _connect_at_pull():
     pull = ServerSession._handle_pull.__wrapped__  # the method inside Bokeh's document-lock wrapper
 
     def handle_pull(self, message, connection):
@@ -26,7 +35,35 @@ def _install():
         return pull(self, message, connection)
 
     ServerSession._handle_pull = _needs_document_lock(handle_pull)
-    ServerSession._handle_pull.wispsim_connects = True
 
 
-_install()
+def _design_only_for_stylesheets():
+    update_properties = Reactive._update_properties
+
+    def _update_properties(self, *events, doc):
+        if any(e.name == "stylesheets" for e in events):
+            return update_properties(self, *events, doc=doc)
+        return self._process_param_change({e.name: e.new for e in events})
+
+    Reactive._update_properties = _update_properties
+
+
+def _absolute_file_names_resolved_once():
+    resolve = Filename._resolve
+    resolved: dict = {}
+
+    def _resolve(self, path):
+        if not os.path.isabs(path):
+            return resolve(self, path)
+        if path not in resolved:
+            resolved[path] = resolve(self, path)
+        return resolved[path]
+
+    Filename._resolve = _resolve
+
+
+if not getattr(Reactive, "_wispsim_patched", False):
+    _connect_at_pull()
+    _design_only_for_stylesheets()
+    _absolute_file_names_resolved_once()
+    Reactive._wispsim_patched = True

@@ -152,9 +152,15 @@ class TracePlots:
         self._gen = gen
         self._fresh = True  # the previous run stays drawn until the first window of this one arrives
         self._overlay(None, "nonlinear")
-        with pn.io.unlocked():
-            allowable = scn.boom["allowable_root_moment_Nm"]
-            self.allow_src.data = {"t": [0.0, 1.0], "A": [allowable, allowable]}
+        a = scn.boom["allowable_root_moment_Nm"]
+        self._allowable(list(self.allow_src.data["t"]), a)
+
+    def _allowable(self, t, a):
+        """The allowable-moment line over ``t`` (sent only when it changes: most runs keep it)."""
+        new = {"t": [float(x) for x in t], "A": [a, a]}
+        if {k: list(v) for k, v in self.allow_src.data.items()} != new:
+            with pn.io.unlocked():
+                self.allow_src.data = new
 
     def _on_chunk(self, event):
         gen, part, _progress = event.new
@@ -178,7 +184,7 @@ class TracePlots:
                 self._fresh = False
                 self.src.data = rows  # restore after a failed run, or the first page
             a = s["allowable_root_moment_Nm"]
-            self.allow_src.data = {"t": [float(r.t[0]), float(r.t[-1])], "A": [a, a]}
+            self._allowable([r.t[0], r.t[-1]], a)
             margin = 1.0 - s["root_moment_ratio"]
             self.M_note.text = (f"peak {100 * s['root_moment_ratio']:.1f} % of the allowable {a:g} N·m · "
                                 f"margin {100 * margin:.0f} %")
