@@ -84,8 +84,7 @@ def chain_breakdown(reps: int = 20) -> str:
     h = np.diff(nodes)
     in1, in2 = prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage)
     starts, run = ig.distinct_runs(stage, h, *in1, *in2)
-    A = [ig.augmented_matrices(prep.moving, stage[starts], [a[starts] for a in inp], prep.moving_zeta) for inp in (in1, in2)]
-    E = ig.step_exponentials(A[0], A[1], h[starts])[run]
+    E = chain._step_propagators(prep, nodes, stage)[0](0, len(starts))[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
 
@@ -106,10 +105,8 @@ def chain_breakdown(reps: int = 20) -> str:
         ("step plan, inputs at the Gauss points, identical-step detection",
          lambda: (chain._step_plan(prep), prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage),
                   prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage), ig.distinct_runs(stage, h, *in1, *in2))),
-        ("A(t) at both Gauss points (Eqs. 18-20, 26)",
-         lambda: [ig.augmented_matrices(prep.moving, stage[starts], [a[starts] for a in inp], prep.moving_zeta)
-                  for inp in (in1, in2)]),
-        ("step exponentials (Magnus-4 exponent, balancing, expm)", lambda: ig.step_exponentials(A[0], A[1], h[starts])),
+        ("step propagators: A(t) (Eqs. 18-20, 26) and Magnus exponentials at the pieces' nodes, the series between",
+         lambda: chain._step_propagators(prep, nodes, stage)[0](0, len(starts))),
         ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
         ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep])),
         ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.moving, prep.moving_zeta, prep.t_out,

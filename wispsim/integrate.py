@@ -6,8 +6,9 @@ State s = [q, q', 1] (the constant 1 carries the forcing f), s' = A(t) s with
 Fast path (``magnus4``): fourth-order Magnus integrator with two Gauss points per step,
     s_{i+1} = expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) s_i,
 which propagates the modal oscillators exactly for frozen coefficients, so its step is set by how
-fast omega(t), d(t) change (slow), not by the highest modal frequency. All step exponentials are
-computed at once (batched scaling-and-squaring Taylor); the only serial part is the product.
+fast omega(t), d(t) change (slow), not by the highest modal frequency. The step exponentials are
+computed at once (batched scaling-and-squaring Taylor; along smooth pieces only at a few steps and
+interpolated between, ``wispsim.propagators``); the only serial part is the product (``propagate``).
 
 Reference path (``reference``): scipy's DOP853 at rtol 1e-10 on each stage, same switches.
 """
@@ -241,25 +242,6 @@ def apply_switches(tb, E, stage, switch_after):
     S[:, 2 * nu, 2 * nu] = 1.0
     E[at] = S @ E[at]
     return E
-
-
-def integrate_magnus(tb, stage, inputs, zeta, s0, nodes, switch_after):
-    """Fast path. ``stage``: n of each step; ``switch_after[i]``: 0, +1 or -1 switch at node i+1.
-
-    Returns the states at every node (len(nodes), 2 nu + 1), states at switch nodes taken after the switch.
-    """
-    h = np.diff(nodes)
-    in1, in2 = inputs(nodes[:-1] + GAUSS[0] * h, stage), inputs(nodes[:-1] + GAUSS[1] * h, stage)
-    starts, run = distinct_runs(stage, h, *in1, *in2)
-    both = np.concatenate([starts, len(h) + starts])
-    A = augmented_matrices(tb, stage[both % len(h)], [np.concatenate([a, b])[both] for a, b in zip(in1, in2)], zeta)
-    A1, A2 = A[: len(starts)], A[len(starts) :]
-    E = apply_switches(tb, step_exponentials(A1, A2, h[starts])[run], stage, switch_after)
-    states = propagate(E, s0)
-    if not np.all(np.isfinite(states)):
-        bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-        raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s (stage n = {stage[max(bad - 1, 0)]})")
-    return states
 
 
 def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=1e-13, method="DOP853"):

@@ -7,9 +7,11 @@ import numpy as np
 
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
-from ..integrate import FAST_MAX_STEP_S, SimulationError, integrate_magnus, integrate_reference, step_nodes
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, apply_switches, augmented_matrices,
+                         distinct_runs, integrate_reference, magnus_exponents, propagate, step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
+from ..propagators import SmoothPropagators
 from ..result import Result
 from ..scenario import Scenario
 from ..stages import ChainStages
@@ -97,13 +99,22 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     at = np.searchsorted(nodes, t_out)
     nu, a_ = prep.tb.nu, prep.moving.nu
     s = prep.initial_state()[np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])]
+    propagators, run = _step_propagators(prep, nodes, stage)
     bounds = [0, len(t_out) - 1] if chunk_points is None else \
         sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
     first = True
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
-        states = integrate_magnus(prep.moving, stage[i0:i1], prep.inputs, prep.moving_zeta, s, nodes[i0 : i1 + 1],
-                                  switch_after[i0:i1])
+        if i1 > i0:
+            lo, hi = run[i0], run[i1 - 1] + 1
+            E = apply_switches(prep.moving, propagators(lo, hi)[run[i0:i1] - lo], stage[i0:i1], switch_after[i0:i1])
+            states = propagate(E, s)
+        else:
+            states = s[None, :]
+        if not np.all(np.isfinite(states)):
+            bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+            raise DivergenceError(f"non-finite state at t = {nodes[i0 + bad]:.6g} s "
+                                  f"(stage n = {stage[i0 + max(bad - 1, 0)]})")
         s = states[-1]
         rows = at[a + (0 if first else 1) : b + 1] - i0
         times = t_out[a + (0 if first else 1) : b + 1]
@@ -112,6 +123,25 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
                          "fast")
         result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
         yield b / max(len(t_out) - 1, 1), result
+
+
+def _step_propagators(prep: Prepared, nodes, stage):
+    """The Magnus-4 propagators of the run's distinct steps (``SmoothPropagators``: pieces within a
+    stage, between input breakpoints) and the distinct step of every step."""
+    h = np.diff(nodes)
+    in1, in2 = prep.inputs(nodes[:-1] + GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + GAUSS[1] * h, stage)
+    starts, run = distinct_runs(stage, h, *in1, *in2)
+
+    def exponents(idx):
+        steps = np.concatenate([starts[idx], len(h) + starts[idx]])
+        A = augmented_matrices(prep.moving, stage[steps % len(h)],
+                               [np.concatenate([a, b])[steps] for a, b in zip(in1, in2)], prep.moving_zeta)
+        return magnus_exponents(A[: len(idx)], A[len(idx) :], h[starts[idx]])
+
+    t0 = nodes[:-1][starts]
+    cut = np.isin(t0, prep.breaks)
+    cut[1:] |= stage[starts][1:] != stage[starts][:-1]
+    return SmoothPropagators(exponents, t0, h[starts], cut, np.full(len(starts), prep.input_timescale())), run
 
 
 def _all_coordinates(prep: Prepared, v: np.ndarray) -> np.ndarray:
