@@ -136,7 +136,9 @@ def findings_section():
     hold = r5.t > r5.deployment_duration + 300
     lines = [
         f"- spin normal to the boom (fig1, fig2): peak |x1| = {np.abs(runs['fig1'].tip_x).max():.1e} m and "
-        f"{np.abs(runs['fig2'].tip_x).max():.1e} m (round-off), peak |y1| = {runs['fig1'].summary['peak_tip_y_m']:.3f} m and "
+        f"{np.abs(runs['fig2'].tip_x).max():.1e} m (the x-plane is not driven: the fast path leaves it at rest, the "
+        "reference path, which integrates it, keeps it at round-off, tests/test_moving_planes.py), "
+        f"peak |y1| = {runs['fig1'].summary['peak_tip_y_m']:.3f} m and "
         f"{runs['fig2'].summary['peak_tip_y_m']:.3f} m.",
         f"- halving the spin rate scales peak |y1| by {half.summary['peak_tip_y_m'] / runs['fig1'].summary['peak_tip_y_m']:.4f} "
         f"(linear: 0.5; the difference is centrifugal stiffening, second order in the rate).",
