@@ -33,7 +33,6 @@ import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
-import panel_writes  # noqa: E402
 import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
 import panel_patches  # noqa: E402,F401
 
@@ -46,8 +45,6 @@ pn.extension("tabulator", notifications=False, design="native")
 # Panel 1.9.4 sends MathJax (1.8 MB of script to download and compile at every page open) to any
 # page with an HTML pane; these panes never typeset maths (their ``disable_math`` is on)
 panel_resources._panel_use_mathjax = lambda roots: False
-# Panel can leave a session's queued update unsent until its next one (panel_writes.py)
-panel_writes.install()
 
 ASSETS = HERE.parent / "assets"
 CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")

@@ -15,11 +15,23 @@
   (benchmarks/load_test.py, sampled with py-spy).
 * An absolute file name held by a ``param.Filename`` is resolved on disk once: an HTML pane's
   update still works out its design, and there the theme's CSS names took 90 % of the time.
+* A session's queued websocket messages are all sent. When a change meets a write still in
+  flight, Panel queues it (``_WRITE_MSGS``), blocks the session's writes (``_WRITE_BLOCK``) and
+  starts a task (``_dispatch_msgs``) that sends the queue. A task clears the block when its writes
+  complete, also when a newer message was queued while it waited; if that message's own task runs
+  after this, it finds the block clear and returns without sending it. The message waited for the
+  session's next write, which may never come: the summary of the run a user asked for never
+  arrived (about one ω₁ change in 200-500 in benchmarks/load_test.py; tests/test_panel_patches.py
+  replays the interleaving). Each such task now ends by sending, from a new task, what is left
+  queued with no block set.
 """
 
 from __future__ import annotations
 
+import functools
 import os
+
+import panel.io.document as panel_document
 
 from bokeh.server.session import ServerSession, _needs_document_lock
 from panel.io.state import state
@@ -62,8 +74,27 @@ def _absolute_file_names_resolved_once():
     Filename._resolve = _resolve
 
 
+def _queued_writes_always_sent():
+    """Wrap Panel's queue-sending task; the module-level name is the one its callers look up,
+    including the task's own re-scheduling."""
+    original = panel_document._dispatch_msgs
+    if getattr(original, "wispsim_checks_queue", False):
+        return
+
+    @functools.wraps(original)
+    async def dispatch_msgs(doc):
+        await original(doc)
+        if doc not in panel_document._WRITE_BLOCK and panel_document._WRITE_MSGS.get(doc):
+            panel_document._WRITE_BLOCK[doc] = True
+            panel_document._dispatch_write_task(doc, dispatch_msgs, doc)
+
+    dispatch_msgs.wispsim_checks_queue = True
+    panel_document._dispatch_msgs = dispatch_msgs
+
+
 if not getattr(Reactive, "_wispsim_patched", False):
     _connect_at_pull()
     _design_only_for_stylesheets()
     _absolute_file_names_resolved_once()
+    _queued_writes_always_sent()
     Reactive._wispsim_patched = True

@@ -40,7 +40,7 @@ MAX_CLEANUP_GROWTH = 1.3  # RSS after round 2's cleanup / after round 1's
 def test_twenty_sessions_no_errors_and_memory_levels_off(tmp_path):
     """A busy team: 20 sessions, each changing omega1 every 5 s, two rounds: no disconnect or error
     banner, memory levels off, as in docs/docker.md ("Capacity / scale-out"). Every update reaches its
-    summary: before app/panel_writes.py about one in 200-500 was left in Panel's write queue and timed
+    summary: before app/panel_patches.py about one in 200-500 was left in Panel's write queue and timed
     out."""
     report = lt.run(sessions=20, duration=30.0, rounds=2, max_updates=200, update_timeout=120.0, think_s=5.0,
                     check_ms=1000, lifetime_ms=3000, num_threads=0)  # the image's default

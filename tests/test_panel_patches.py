@@ -1,15 +1,16 @@
-"""Panel's queued websocket writes all reach the socket (app/panel_writes.py).
+"""Panel's queued websocket writes all reach the socket (app/panel_patches.py).
 
 The interleaving that lost about one ω₁ update in 200-500 in benchmarks/load_test.py, replayed
 step by step on Panel's own write path: a queued message's write completes, and in the same turn
 of the event loop another message is queued; the first write task resumes first. Panel 1.9.4 as
-shipped sends the first message only (``test_..._as_shipped`` shows the defect is still there, so
-the fix is still needed), with app/panel_writes.py installed both arrive.
+shipped sends the first message only (``test_panel_as_shipped_...`` shows the defect is still there,
+so the correction is still needed); corrected, both arrive.
 """
 
 from __future__ import annotations
 
 import asyncio
+import subprocess
 import sys
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from bokeh.models import Div
 from bokeh.protocol import Protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "app"))
-import panel_writes  # noqa: E402
+import panel_patches  # noqa: E402
 
 
 class ScriptedSocket:
@@ -84,17 +85,20 @@ def test_panel_as_shipped_leaves_the_second_message_queued(monkeypatch):
 
 def test_with_the_fix_both_messages_are_written_in_order(monkeypatch):
     monkeypatch.setattr(panel_document, "_dispatch_msgs", _shipped_dispatch())
-    panel_writes.install()
-    panel_writes.install()  # once only: a second call does not wrap the wrapper
+    panel_patches._queued_writes_always_sent()
+    panel_patches._queued_writes_always_sent()  # once only: a second call does not wrap the wrapper
     assert panel_document._dispatch_msgs.wispsim_checks_queue
     sent = asyncio.run(_two_messages_second_queued_as_first_write_completes())
     assert len(sent) == 2 and '"first"' in sent[0] and '"second"' in sent[1]
 
 
-def test_the_app_installs_the_fix():
-    import importlib.util
-
+def test_the_app_applies_the_correction():
+    """In a fresh interpreter (here panel_patches is imported already): app/main.py applies it."""
     app = Path(__file__).resolve().parent.parent / "app"
-    spec = importlib.util.spec_from_file_location("wispsim_app_main", app / "main.py")
-    spec.loader.exec_module(importlib.util.module_from_spec(spec))
-    assert getattr(panel_document._dispatch_msgs, "wispsim_checks_queue", False)
+    code = ("import importlib.util, sys\n"
+            f"spec = importlib.util.spec_from_file_location('wispsim_app_main', {str(app / 'main.py')!r})\n"
+            "spec.loader.exec_module(importlib.util.module_from_spec(spec))\n"
+            "import panel.io.document as d\n"
+            "sys.exit(0 if getattr(d._dispatch_msgs, 'wispsim_checks_queue', False) else 3)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
