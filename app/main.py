@@ -35,6 +35,7 @@ from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
 import panel_patches  # noqa: E402,F401
+import gil  # noqa: E402,F401
 
 log = logging.getLogger("wispsim.app")
 
@@ -50,6 +51,7 @@ ASSETS = HERE.parent / "assets"
 CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
 STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static/
 PLAYER_FRAMES = 240
+BELOW_THE_FOLD_GAP_MS = 30
 
 PRESET_LABELS = {
     "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
@@ -321,28 +323,37 @@ def _in_turns(steps, below_the_fold=()):
     """Run ``steps`` one per turn of the server's event loop right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
-    the pull reach it as patches, panel_patches.py), and ``below_the_fold`` the same way once the
-    browser has drawn the page (Panel's onload): the browser pulls and draws a smaller page first.
-    All at once where there is no server session (a test building the app). With every part after
-    onload, a page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py)."""
+    the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser has
+    drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart so that other sessions' updates
+    go first: the browser pulls and draws a smaller page first. All at once where there is no
+    server session (a test building the app). With every part after onload, a page opened ~1.5x
+    slower (measured as in benchmarks/bench_dashboard.py)."""
     doc = pn.state.curdoc
     if doc is None or doc.session_context is None:
         for step in [*steps, *below_the_fold]:
             step()
         return
     pending = list(steps)
+    later = {"on": False}
+
+    def schedule():
+        if later["on"]:
+            doc.add_timeout_callback(next_step, BELOW_THE_FOLD_GAP_MS)
+        else:
+            doc.add_next_tick_callback(next_step)
 
     def next_step():
         with set_curdoc(doc):
             pending.pop(0)()
         if pending:
-            doc.add_next_tick_callback(next_step)
+            schedule()
 
     def drawn():
         idle = not pending
         pending.extend(below_the_fold)
+        later["on"] = True
         if idle and pending:
-            doc.add_next_tick_callback(next_step)
+            schedule()
 
     doc.add_next_tick_callback(next_step)
     if below_the_fold:
