@@ -187,6 +187,7 @@ PAPER = {"operation": "extrude", "initial_length_m": 10.0, "final_length_m": 20.
     ({"paper_offset_s": 1500.0}, "deployment.paper_offset_s", "value 1500 s must be less than t_max_s = 1500 s"),
     ({"paper_offset_s": 600.0, "duration_s": 1000.0}, "deployment.duration_s",
      "value 1000 s is longer than the paper profile lasts (t_max_s - offset = 900 s)"),
+    ({"paper_offset_s": 600.0, "duration_s": 900.5}, "deployment.duration_s", "value 900.5 s is longer"),
     ({"v_max_m_s": 0.005}, "deployment.v_max_m_s", "v_max = 0.005 m/s and t_max_s = 1500 s covers only 5.625 m, "
      "never reaching the 10 m from 10 m to 20 m"),
 ])
