@@ -53,6 +53,12 @@ def converged_fig1():
     return r.summary["peak_tip_y_m"], r.summary["peak_root_moment_Nm"]
 
 
+def _answered(result):
+    """A result with its summary worked out (peaks, validity): what every answer includes."""
+    result.summary
+    return result
+
+
 def frontier(quick: bool) -> list[dict]:
     """Accuracy against time on Fig. 1, in one run: the chain at L = 5 .. 0.25 m and the continuous
     beam at nu = 2 .. 12 (each model alone, warm: the chain's tables built, best of N)."""
@@ -64,7 +70,7 @@ def frontier(quick: bool) -> list[dict]:
               for nu in FRONTIER_MODES]
     for model, label, module, sc in cases:
         module.simulate(ScenarioInputs(sc))
-        t, r = best_of(lambda: module.simulate(ScenarioInputs(sc)), 3 if quick else 15, time.process_time)
+        t, r = best_of(lambda: _answered(module.simulate(ScenarioInputs(sc))), 3 if quick else 15, time.process_time)
         s = r.summary
         rows.append({"model": model, "setting": label, "ms": t * 1e3, "peak_y1_m": s["peak_tip_y_m"],
                      "peak_M_Nm": s["peak_root_moment_Nm"], "error_y1": s["peak_tip_y_m"] / y_conv - 1,
@@ -188,8 +194,8 @@ def frontier_section(report) -> list[str]:
     beam4, chain5, chain025 = by[("continuum", "nu = 4")], by[("chain", "L = 5 m")], by[("chain", "L = 0.25 m")]
     y_conv, m_conv = report["frontier_converged"]
     out = ["", "## Accuracy against time: the chain and the continuous beam (Fig. 1)", "",
-           "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`), warm, CPU time of the process (less "
-           "sensitive to other jobs than wall time), best of N, in one run. Error of "
+           "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`) with its summary (peaks, validity), warm, "
+           "CPU time of the process (less sensitive to other jobs than wall time), best of N, in one run. Error of "
            f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
            f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
            "A chain run through `wispsim.simulate` also runs the beam once for its `discretization_error`. "
