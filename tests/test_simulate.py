@@ -5,11 +5,13 @@ compute times are the elapsed times measured around the calls."""
 from __future__ import annotations
 
 import time
+from dataclasses import fields
 
 import numpy as np
 import pytest
 
 import wispsim
+from wispsim.result import Result
 
 BEAM_KEYS = ("beam_peak_tip_deflection_m", "beam_peak_root_moment_Nm")
 
@@ -32,6 +34,28 @@ def test_two_windows_join_to_the_run():
     for name in ("tip_x", "tip_y", "root_moment"):
         np.testing.assert_allclose(getattr(joined, name), getattr(full, name), rtol=0,
                                    atol=1e-12 * np.abs(getattr(full, name)).max())
+
+
+@pytest.mark.parametrize("model", ["linear", "continuum"])
+def test_the_joined_windows_are_the_run_in_every_field(model):
+    sc = short(model)
+    full = wispsim.simulate(sc)
+    parts = [part for _, part in wispsim.simulate_stream(sc, chunk_points=25)]
+    assert len(parts) > 2
+    joined = wispsim.concat_results(parts)
+    for f in fields(Result):
+        a, b = getattr(joined, f.name), getattr(full, f.name)
+        if f.name == "compute_time_s":
+            assert a == parts[-1].compute_time_s
+        elif f.name == "scenario":
+            assert a is parts[0].scenario and a.to_dict() == b.to_dict()
+        elif isinstance(b, np.ndarray):
+            assert a.shape == b.shape, f.name
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(np.nanmax(np.abs(b), initial=0.0), 1e-300),
+                                       err_msg=f.name)
+        else:
+            assert a == b, f.name
+    assert (joined.slope is None) == (model == "linear")
 
 
 @pytest.mark.parametrize("model", ["linear", "continuum"])
