@@ -24,24 +24,33 @@ def cache(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_memory_then_disk_then_build_all_give_the_built_table(cache):
+def no_build(*args, **kwargs):
+    raise AssertionError("built again: the table on disk was not read")
+
+
+def test_memory_then_disk_then_build_all_give_the_built_table(cache, monkeypatch):
     fresh = modal.build_tables(n_max=6, **BOOM)
     first = modal.tables(n_max=6, **BOOM)
     assert same_table(first, fresh)
     assert modal.tables(n_max=5, **BOOM) is first  # a cached table covering n_max serves it
     assert len(list(cache.glob("modal-*.npz"))) == 1
     modal._MEMORY.clear()
+    monkeypatch.setattr(modal, "build_tables", no_build)
     from_disk = modal.tables(n_max=6, **BOOM)
     assert from_disk is not first and same_table(from_disk, fresh)
     assert type(from_disk.rho) is float and type(from_disk.nu) is int and type(from_disk.n_max) is int
 
 
-def test_a_longer_chain_is_built_not_served_by_a_shorter_table(cache):
+def test_a_longer_chain_is_built_not_served_by_a_shorter_table(cache, monkeypatch):
     modal.tables(n_max=4, **BOOM)
     longer = modal.tables(n_max=7, **BOOM)
     assert longer.n_max == 7 and same_table(longer, modal.build_tables(n_max=7, **BOOM))
     modal._MEMORY.clear()
-    assert modal.tables(n_max=7, **BOOM).n_max == 7  # the file on disk now covers it too
+    monkeypatch.setattr(modal, "build_tables", no_build)
+    assert same_table(modal.tables(n_max=7, **BOOM), longer)  # the file on disk now covers it too
+    modal._MEMORY.clear()
+    with pytest.raises(AssertionError, match="built again"):  # and no more
+        modal.tables(n_max=8, **BOOM)
 
 
 def test_another_boom_or_mode_count_is_another_table(cache):
