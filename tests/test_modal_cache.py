@@ -95,3 +95,10 @@ def test_memory_keeps_the_most_recent_tables(cache):
         modal.tables(n_max=2, **{**BOOM, "L": L})
     assert len(modal._MEMORY) == modal._MEMORY_SLOTS
     assert modal.tables(n_max=2, **{**BOOM, "L": lengths[0]}) is kept
+
+
+def test_the_cache_folder_is_made_with_its_parents(cache, monkeypatch):
+    nested = cache / "not" / "yet"
+    monkeypatch.setenv("WISPSIM_CACHE", str(nested))
+    modal.tables(n_max=2, **BOOM)
+    assert len(list(nested.glob("modal-*.npz"))) == 1
