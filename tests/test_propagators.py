@@ -63,3 +63,45 @@ def test_short_runs_are_exponentiated_step_by_step():
     n = MIN_PIECE_STEPS - 1
     exponents, _ = _oscillator(lambda t: 1.0 + 0 * t, lambda t: 0 * t)
     assert np.array_equal(_propagators(exponents, n)(0, n), exponentials(exponents(np.arange(n))))
+
+
+def test_chebyshev_polynomials_are_cos_k_arccos():
+    from wispsim.propagators import PIECE_NODES, chebyshev
+
+    u = np.linspace(-1.0, 1.0, 41)
+    expected = np.cos(np.arange(PIECE_NODES) * np.arccos(u)[:, None])
+    assert np.abs(chebyshev(u) - expected).max() < 1e-13
+
+
+def test_pieces_start_where_the_steps_stop_being_one_smooth_function():
+    from wispsim.propagators import MAX_PIECE_STEPS, PIECE_TIMESCALES, smooth_pieces
+
+    h = np.ones(1000)
+    h[300:340] = 0.5  # another step length from step 300 to 339
+    t0 = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    t0[600:] += 7.0  # a run of identical steps left out before step 600
+    cut = np.zeros(1000, bool)
+    cut[450] = True  # a breakpoint
+    timescale = np.full(1000, 1e9)
+    timescale[800:] = 10.0 / PIECE_TIMESCALES  # from step 800: a new piece every 10 s
+    starts = smooth_pieces(t0, h, cut, timescale)
+    # the step lengths, the breakpoint, the left-out run and the piece limit; then one piece per 10 s
+    assert starts[starts < 800].tolist() == [0, MAX_PIECE_STEPS, 300, 340, 450, 600]
+    late = starts[starts >= 800]
+    assert 9 <= late[0] - 800 + 1 <= 11 and np.all(np.abs(np.diff(late) - 10) <= 1) and 1000 - late[-1] <= 11
+
+
+def test_a_smooth_piece_costs_its_nodes_and_two_checks():
+    from wispsim.propagators import PIECE_NODES
+
+    n = 100
+    exponents, asked = _oscillator(lambda t: 1.0 + 0.001 * t, lambda t: 0.1 + 0 * t)
+    props = _propagators(exponents, n)
+    lobatto = np.rint((n - 1) * (1 - np.cos(np.pi * np.arange(PIECE_NODES) / (PIECE_NODES - 1))) / 2).astype(int)
+    assert np.array_equal(props.nodes[0], lobatto)
+    gaps = np.diff(lobatto)
+    widest = np.argsort(gaps)[-2:]
+    assert sorted(asked) == sorted(lobatto.tolist() + (lobatto[widest] + gaps[widest] // 2).tolist())
+    asked.clear()
+    props(0, n)
+    assert asked == []  # nothing more is exponentiated for the steps between the nodes
