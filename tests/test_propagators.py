@@ -105,3 +105,46 @@ def test_a_smooth_piece_costs_its_nodes_and_two_checks():
     asked.clear()
     props(0, n)
     assert asked == []  # nothing more is exponentiated for the steps between the nodes
+
+
+def test_one_left_out_step_and_each_runs_own_timescale_bands_start_pieces():
+    from wispsim.propagators import PIECE_TIMESCALES, smooth_pieces
+
+    h = np.ones(120)
+    t0 = np.arange(120, dtype=float)
+    t0[70:] += 1.0  # exactly one identical step left out before step 70
+    cut = np.zeros(120, bool)
+    cut[45] = True
+    timescale = np.full(120, 10.3 / PIECE_TIMESCALES)  # a new band every 10.3 s of each run
+    starts = smooth_pieces(t0, h, cut, timescale).tolist()
+    # runs 0-44, 45-69, 70-119; in each a piece starts at its start + ceil(m 10.3)
+    assert starts == [0, 11, 21, 31, 42, 45, 56, 66, 70, 81, 91, 101, 112]
+
+
+def test_a_small_forcing_with_a_kink_is_not_drowned_by_the_large_entries():
+    # the forcing column (1e-9) carries the forced response: its kink must be seen beside O(1) entries
+    n = 400
+    exponents, _ = _oscillator(lambda t: 1.0 + 0 * t, lambda t: 1e-9 * (1 + 0.5 * np.abs(t - 200.3) / 200))
+    exact = exponentials(exponents(np.arange(n)))
+    E = _propagators(exponents, n)(0, n)
+    assert np.abs(E[:, :, 2] - exact[:, :, 2]).max() < 1e-6 * np.abs(exact[:, :, 2]).max()
+
+
+def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is_interpolated():
+    from wispsim.propagators import PIECE_NODES
+
+    n = MIN_PIECE_STEPS + 10
+    exponents, asked = _oscillator(lambda t: 1.0 + 0.001 * t, lambda t: 0.1 + 0 * t)
+    cut = np.zeros(n, bool)
+    cut[MIN_PIECE_STEPS] = True  # a piece of the least length, then 10 steps exponentiated one by one
+    props = SmoothPropagators(exponents, np.arange(n, dtype=float), np.ones(n), cut, np.full(n, 1e4))
+    assert len(asked) == PIECE_NODES + 2
+    exact = exponentials(exponents(np.arange(n)))
+    for lo, hi in ((3, 40), (MIN_PIECE_STEPS + 2, n), (0, n)):
+        E = props(lo, hi)
+        assert E.shape == (hi - lo, 3, 3) and np.abs(E - exact[lo:hi]).max() < 1e-11
+
+
+def test_an_empty_run_has_no_pieces():
+    props = _propagators(_oscillator(lambda t: 1.0 + 0 * t, lambda t: 0 * t)[0], 0)
+    assert props.exact == [] and len(props.starts) == 0

@@ -64,7 +64,7 @@ class SmoothPropagators:
     def __init__(self, exponents, t0: np.ndarray, h: np.ndarray, cut: np.ndarray, timescale: np.ndarray):
         self.exponents = exponents
         N = len(h)
-        starts = smooth_pieces(t0, h, cut, timescale) if N else np.zeros(0, int)
+        starts = smooth_pieces(t0, h, cut, timescale)
         a, b = starts, np.append(starts[1:], N)[: len(starts)]
         exact, kept = [], []
         while len(a):
@@ -91,8 +91,7 @@ class SmoothPropagators:
             kept += [(a[p], b[p], nodes[p], at_nodes[p], coef[p]) for p in np.flatnonzero(ok)]
             mid = (a[~ok] + b[~ok]) // 2
             a, b = np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
-        self.exact = sorted(exact)
-        kept.sort(key=lambda piece: piece[0])
+        self.exact = exact
         self.starts = np.array([k[0] for k in kept], int)
         self.ends = np.array([k[1] for k in kept], int)
         if kept:
