@@ -250,6 +250,20 @@ def test_switch_with_all_modes_keeps_particles_continuous():
         assert np.allclose(down, np.concatenate([x[:-1], y[:-1]]), atol=1e-12)
 
 
+def test_the_tables_switch_matrices_keep_the_particles_at_every_stage():
+    """With every mode kept, the stored up[n] / down[n] (Eqs. 21-25) move the particles nowhere:
+    the new particle starts on the axis, the one retracted is dropped; from n = 1 up to n_max."""
+    n_max, rng = 4, np.random.default_rng(2)
+    tb = build_tables(RHO, EI, 1.5 * EI, 5.0, 2 * n_max, n_max)
+    for n in range(1, n_max + 1):
+        q = rng.normal(size=2 * n_max)
+        x, y = tb.phi(n)[:n] @ q, tb.phi(n)[n:] @ q
+        if n < n_max:
+            assert np.allclose(tb.phi(n + 1) @ (tb.up[n - 1] @ q), np.concatenate([x, [0], y, [0]]), atol=1e-12)
+        if n > 1:
+            assert np.allclose(tb.phi(n - 1) @ (tb.down[n - 1] @ q), np.concatenate([x[:-1], y[:-1]]), atol=1e-12)
+
+
 def test_switch_with_few_modes_is_least_squares_fit():
     tb = build_tables(RHO, EI, EI, 5.0, 4, 10)
     rng = np.random.default_rng(2)
