@@ -47,3 +47,11 @@ def test_any_spin_about_the_boom_or_two_normal_components_moves_both_planes():
         assert ScenarioInputs(_short("linear", {"kind": "constant", "omega_rad_s": omega})).moving_planes() == (True, True)
     assert ScenarioInputs(_short("linear", {"kind": "spinup", "omega_rad_s": [0.0, DEG, 0.0],
                                             "rise_time_s": 30.0})).moving_planes() == (True, False)
+
+
+@pytest.mark.parametrize("model", ["linear", "continuum"])
+def test_without_spin_no_plane_moves_and_the_boom_stays_straight(model):
+    sc = _short(model, {"kind": "constant", "omega_rad_s": [0.0, 0.0, 0.0]})
+    assert ScenarioInputs(sc).moving_planes() == (False, False)
+    for r in (wispsim.simulate(sc), wispsim.concat_results([p for _, p in wispsim.simulate_stream(sc, 20)])):
+        assert r.q.shape == (len(r.t), 2) and not np.any(r.q) and not np.any(r.root_moment)

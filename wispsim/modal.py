@@ -95,7 +95,7 @@ class ModalTables:
         key = tuple(int(c) for c in coords)
         kept = self.__dict__.setdefault("_restricted", {})
         if key not in kept:
-            c = np.asarray(key)
+            c = np.asarray(key, int)
             per_mode = {f.name: getattr(self, f.name)[..., c] for f in fields(self)
                         if f.name in ("omega", "A", "B", "A_sum", "B_sum", "A_h", "B_h")}
             pairs = {f.name: getattr(self, f.name)[:, c[:, None], c] for f in fields(self)
