@@ -127,7 +127,8 @@ def test_a_small_forcing_with_a_kink_is_not_drowned_by_the_large_entries():
     exponents, _ = _oscillator(lambda t: 1.0 + 0 * t, lambda t: 1e-9 * (1 + 0.5 * np.abs(t - 200.3) / 200))
     exact = exponentials(exponents(np.arange(n)))
     E = _propagators(exponents, n)(0, n)
-    assert np.abs(E[:, :, 2] - exact[:, :, 2]).max() < 1e-6 * np.abs(exact[:, :, 2]).max()
+    forced = exact[:, :2, 2]  # the response to the forcing (the column's last entry is the constant 1)
+    assert np.abs(E[:, :2, 2] - forced).max() < 1e-6 * np.abs(forced).max()
 
 
 def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is_interpolated():
