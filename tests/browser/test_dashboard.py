@@ -6,6 +6,7 @@ import csv
 import html
 import io
 import json
+import math
 import re
 import statistics
 import subprocess
@@ -187,8 +188,9 @@ def test_csv_download_equals_wispsim_run(app, tmp_path):
     ref = list(csv.reader(io.StringIO(ref_path.read_text())))
     got = list(csv.reader(io.StringIO(got_path.read_text())))
     assert got[0] == ref[0] and len(got) == len(ref) > 1000
+    # the page's run arrives in windows: the CLI's whole run to round-off (docs/model.md, "Numerical integration")
     for a, b in zip(got[1:], ref[1:]):
-        assert [float(x) for x in a] == [float(x) for x in b]
+        assert all(math.isclose(float(x), float(y), rel_tol=1e-12, abs_tol=1e-12) for x, y in zip(a, b)), (a, b)
     # the scenario JSON download validates and is the Fig. 1 scenario
     with app.page.expect_download(timeout=UPDATE_TIMEOUT_MS) as dl:
         app.page.locator(".ws-dl-json button, .ws-dl-json a").first.click()
