@@ -295,3 +295,22 @@ def test_switch_jumps_in_M_are_a_model_property_of_order_L():
     assert len(r5.switch_times) == 26 and len(r1.switch_times) == 134
     assert j1.max() / j5.max() == pytest.approx(0.2, rel=0.1)  # L ratio 1/5; measured 0.205
     assert np.abs(np.diff(r5.tip_y)).max() < 0.02 * np.abs(r5.tip_y).max()  # continuous: measured 4.7e-3
+
+
+def test_link_rotation_is_the_largest_link_angle_of_the_particles():
+    """The linear-validity measure of a chain run: at each output, the largest angle to b3 of the links
+    P_k P_k+1 (k = 1..n, P_n+1 on the axis), from the particles' deflections, written again here."""
+    deployed = wispsim.preset("fig5").with_overrides({"chain.link_length_m": 2.5, "output.dt_s": 20.0})
+    one_link = deployed.with_overrides({"deployment.operation": "fixed", "deployment.initial_length_m": 7.5,
+                                        "deployment.final_length_m": 7.5, "deployment.hold_s": 200.0,
+                                        "chain.link_length_m": 5.0, "chain.modes": 2,
+                                        "output.dt_s": 2.0})  # n = 1: the root link only
+    for sc in (deployed, one_link):
+        res = wispsim.simulate(sc)
+        L = res.link_length
+        for i in range(len(res.t)):
+            n = int(res.n_links[i])
+            p = np.column_stack([np.append(res.x_particles[i, :n], 0.0), np.append(res.y_particles[i, :n], 0.0)])
+            expected = max(math.atan(math.hypot(*(p[k] - p[k + 1])) / L) for k in range(n))
+            assert res.link_rotation[i] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        assert res.link_rotation.max() > 1e-7
