@@ -294,3 +294,16 @@ def test_spin_table_and_spinup_inputs():
     spin = const.with_overrides({"spin.kind": "spinup", "spin.rise_time_s": 60.0, "chain.modes": 2})
     fast, ref = wispsim.simulate(spin), wispsim.simulate(spin, method="reference")
     assert np.abs(fast.root_moment - ref.root_moment).max() < 1e-4 * ref.root_moment.max()
+
+
+@pytest.mark.parametrize("name", ["fig1", "fig5"])
+def test_slope_is_the_shapes_largest_slope(name):
+    """The beam's validity measure against finite differences of its own deflected shape (samples
+    l/32 apart, the exit at 0): the largest slope of the samples, within the differences' error."""
+    r = wispsim.simulate(beam_of(name, **{"output.dt_s": 10.0}))
+    x = np.column_stack([r.x_particles, np.zeros(len(r.t))])
+    y = np.column_stack([r.y_particles, np.zeros(len(r.t))])
+    differences = np.hypot(np.diff(x, axis=1), np.diff(y, axis=1)).max(axis=1) / r.sample_spacing
+    moving = r.slope > 0.01 * r.slope.max()
+    assert moving.sum() > 100
+    np.testing.assert_allclose(np.arctan(differences[moving]), r.slope[moving], rtol=5e-5)  # measured 1.1e-5

@@ -1,0 +1,51 @@
+"""The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
+oscillator and sorted by scaling power inside), the blocked propagation against the plain product."""
+
+import numpy as np
+from scipy.linalg import expm
+
+from wispsim.integrate import exponentials, expm_batch, propagate
+
+
+def _exponents(rng, count, modes):
+    """Exponents shaped like a step of s = [q, q', 1]: h on the q-q' diagonal, -h Omega_k^2 below,
+    couplings and a forcing column; modes of very different frequencies, steps of 0.01-4 rad."""
+    n = 2 * modes + 1
+    X = np.zeros((count, n, n))
+    omega = np.geomspace(0.5, 60.0, modes)
+    h = rng.uniform(0.001, 4.0 / omega.max(), count)[:, None]
+    k = np.arange(modes)
+    X[:, k, modes + k] = h
+    X[:, modes + k, k] = -h * omega**2
+    X[:, modes:2 * modes, :2 * modes] += 0.05 * h[:, :, None] * omega.max() * rng.normal(size=(count, modes, 2 * modes))
+    X[:, modes:2 * modes, -1] = h * rng.normal(size=(count, modes))
+    return X
+
+
+def test_exponentials_of_balanced_exponents_are_scipys():
+    rng = np.random.default_rng(7)
+    X = _exponents(rng, 300, 4)
+    expected = np.array([expm(x) for x in X])
+    got = exponentials(X.copy())
+    scale = np.abs(expected).max(axis=(1, 2), keepdims=True)
+    assert np.abs(got - expected).max(axis=(1, 2)).max() < 1e-12 * scale.max()
+    assert np.all(np.abs(got - expected) <= 1e-12 * scale)
+
+
+def test_expm_batch_with_norms_from_zero_to_many_squarings():
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(200, 5, 5)) * np.geomspace(1e-6, 40.0, 200)[:, None, None] / 5
+    expected = np.array([expm(x) for x in X])
+    got = expm_batch(X)
+    assert np.all(np.abs(got - expected) <= 1e-12 * np.abs(expected).max(axis=(1, 2), keepdims=True))
+
+
+def test_blocked_propagation_is_the_product_of_the_steps():
+    rng = np.random.default_rng(9)
+    E = np.eye(5) + 0.1 * rng.normal(size=(101, 5, 5))  # not a multiple of the block length
+    s0 = rng.normal(size=5)
+    states = [s0]
+    for Ei in E:
+        states.append(Ei @ states[-1])
+    expected = np.array(states)
+    assert np.allclose(propagate(E, s0), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
