@@ -63,19 +63,12 @@ _SINGLE_THREAD_MULADDS = 1 << 18
 
 
 def small_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a @ b (2-D) in blocks along its long side below OpenBLAS's threading threshold (~2^18
-    multiply-adds): its threads spin while they wait, so a threaded product of this kind costs
-    several times the CPU of a single-threaded one (and waits for a core on a loaded machine);
-    einsum's own loop is eight times slower."""
-    m, k = a.shape
-    n = b.shape[1]
-    if m * k * n <= _SINGLE_THREAD_MULADDS:
-        return a @ b
-    if m >= n:
-        rows = max(1, _SINGLE_THREAD_MULADDS // (k * n))
-        return np.concatenate([a[i : i + rows] @ b for i in range(0, m, rows)])
-    cols = max(1, _SINGLE_THREAD_MULADDS // (m * k))
-    return np.concatenate([a @ b[:, j : j + cols] for j in range(0, n, cols)], axis=1)
+    """a @ b for a tall a (N, k) and a small b (k, m), in row blocks below OpenBLAS's threading
+    threshold (~2^18 multiply-adds): its threads spin while they wait, so a threaded product of
+    this kind costs several times the CPU of a single-threaded one (and waits for a core on a
+    loaded machine); einsum's own loop is eight times slower."""
+    rows = max(1, _SINGLE_THREAD_MULADDS // max(1, b.shape[0] * b.shape[1]))
+    return a @ b if len(a) <= rows else np.concatenate([a[i : i + rows] @ b for i in range(0, len(a), rows)])
 
 
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
@@ -197,12 +190,6 @@ def exponentials(X: np.ndarray) -> np.ndarray:
     return E
 
 
-def step_exponentials(A1, A2, h):
-    """Magnus-4 step propagators expm(h/2 (A1 + A2) + sqrt(3)/12 h^2 [A2, A1]) for a stack of steps
-    (the callers pass distinct steps only: ``distinct_runs``)."""
-    return exponentials(magnus_exponents(A1, A2, h))
-
-
 PROPAGATION_BLOCK = 32
 
 
@@ -228,6 +215,37 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
         s = P[b, -1] @ s
     inner = (P @ starts[:, None, :, None]).reshape(nb * B, n)[:N]
     return np.concatenate([s0[None, :], inner])
+
+
+def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):
+    """The fast path's states at the output times t_out (a subset of the step nodes), in windows of
+    ``chunk_points`` outputs (one window for None): yields (progress 0..1, times, states there).
+
+    ``propagators(lo, hi)`` gives the propagators of the distinct steps lo..hi-1 and ``run`` the
+    distinct step of every step (``distinct_runs``); ``compose(E, i0, i1)`` adds what happens at the
+    end of steps i0..i1-1 (the chain's switches); ``where(i)`` says more about node i in the message
+    of a run that diverges."""
+    at = np.searchsorted(nodes, t_out)
+    bounds = [0, len(t_out) - 1] if chunk_points is None else \
+        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
+    s = s0
+    first = True
+    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
+        i0, i1 = at[a], at[b]
+        if i1 > i0:
+            lo = run[i0]
+            E = propagators(lo, run[i1 - 1] + 1)[run[i0:i1] - lo]
+            states = propagate(E if compose is None else compose(E, i0, i1), s)
+        else:
+            states = s[None, :]
+        if not np.all(np.isfinite(states)):
+            bad = i0 + int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+            raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s{where(bad) if where else ''}")
+        s = states[-1]
+        rows = at[a + (0 if first else 1) : b + 1] - i0
+        times = t_out[a + (0 if first else 1) : b + 1]
+        first = False
+        yield b / max(len(t_out) - 1, 1), times, states[rows]
 
 
 def apply_switches(tb, E, stage, switch_after):

@@ -16,7 +16,7 @@ from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_f
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, distinct_runs, magnus_exponents,
-                         propagate, small_matmul, step_nodes)
+                         output_windows, small_matmul, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -165,7 +165,6 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
 def fast_windows(prep: Prepared, chunk_points: int | None):
     t_out = prep.t_out
     nodes = prep.step_nodes()
-    at = np.searchsorted(nodes, t_out)
     nu = prep.nu
     act = prep.active
     a_ = len(act)
@@ -181,26 +180,10 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
 
     t0 = nodes[:-1][starts]
     propagators = SmoothPropagators(exponents, t0, h[starts], np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
-    bounds = [0, len(t_out) - 1] if chunk_points is None else \
-        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
-    first = True
-    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
-        i0, i1 = at[a], at[b]
-        if i1 > i0:
-            lo, hi = run[i0], run[i1 - 1] + 1
-            states = propagate(propagators(lo, hi)[run[i0:i1] - lo], s)
-        else:
-            states = s[None, :]
-        if not np.all(np.isfinite(states)):
-            bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-            raise DivergenceError(f"non-finite state at t = {nodes[i0 + bad]:.6g} s")
-        s = states[-1]
-        rows = at[a + (0 if first else 1) : b + 1] - i0
-        times = t_out[a + (0 if first else 1) : b + 1]
-        first = False
-        q, qd = np.zeros((len(rows), nu)), np.zeros((len(rows), nu))
-        q[:, act], qd[:, act] = states[rows, :a_], states[rows, a_ : 2 * a_]
-        yield b / max(len(t_out) - 1, 1), outputs(prep, times, q, qd, "fast")
+    for progress, times, states in output_windows(t_out, nodes, s, propagators, run, chunk_points):
+        q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
+        q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
+        yield progress, outputs(prep, times, q, qd, "fast")
 
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:

@@ -7,8 +7,8 @@ import numpy as np
 
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, apply_switches, augmented_matrices,
-                         distinct_runs, integrate_reference, magnus_exponents, propagate, step_nodes)
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
+                         distinct_runs, integrate_reference, magnus_exponents, output_windows, step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -95,34 +95,21 @@ def _step_plan(prep: Prepared):
 
 def fast_windows(prep: Prepared, chunk_points: int | None):
     nodes, stage, switch_after = _step_plan(prep)
-    t_out = prep.t_out
-    at = np.searchsorted(nodes, t_out)
     nu, a_ = prep.tb.nu, prep.moving.nu
     s = prep.initial_state()[np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])]
     propagators, run = _step_propagators(prep, nodes, stage)
-    bounds = [0, len(t_out) - 1] if chunk_points is None else \
-        sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
-    first = True
-    for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
-        i0, i1 = at[a], at[b]
-        if i1 > i0:
-            lo, hi = run[i0], run[i1 - 1] + 1
-            E = apply_switches(prep.moving, propagators(lo, hi)[run[i0:i1] - lo], stage[i0:i1], switch_after[i0:i1])
-            states = propagate(E, s)
-        else:
-            states = s[None, :]
-        if not np.all(np.isfinite(states)):
-            bad = int(np.argmax(~np.all(np.isfinite(states), axis=1)))
-            raise DivergenceError(f"non-finite state at t = {nodes[i0 + bad]:.6g} s "
-                                  f"(stage n = {stage[i0 + max(bad - 1, 0)]})")
-        s = states[-1]
-        rows = at[a + (0 if first else 1) : b + 1] - i0
-        times = t_out[a + (0 if first else 1) : b + 1]
-        first = False
-        result = outputs(prep, prep.moving, prep.moving_zeta, times, states[rows, :a_], states[rows, a_ : 2 * a_],
-                         "fast")
+
+    def switches(E, i0, i1):
+        return apply_switches(prep.moving, E, stage[i0:i1], switch_after[i0:i1])
+
+    def where(i):
+        return f" (stage n = {stage[max(i - 1, 0)]})"
+
+    for progress, times, states in output_windows(prep.t_out, nodes, s, propagators, run, chunk_points, switches,
+                                                  where):
+        result = outputs(prep, prep.moving, prep.moving_zeta, times, states[:, :a_], states[:, a_ : 2 * a_], "fast")
         result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
-        yield b / max(len(t_out) - 1, 1), result
+        yield progress, result
 
 
 def _step_propagators(prep: Prepared, nodes, stage):
