@@ -55,3 +55,28 @@ def test_without_spin_no_plane_moves_and_the_boom_stays_straight(model):
     assert ScenarioInputs(sc).moving_planes() == (False, False)
     for r in (wispsim.simulate(sc), wispsim.concat_results([p for _, p in wispsim.simulate_stream(sc, 20)])):
         assert r.q.shape == (len(r.t), 2) and not np.any(r.q) and not np.any(r.root_moment)
+
+
+@pytest.mark.parametrize("spin, settled", [
+    ({"kind": "constant", "omega_rad_s": [DEG, 0.0, 0.0]}, 0.0),
+    ({"kind": "spinup", "omega_rad_s": [DEG, 0.5 * DEG, 0.0], "rise_time_s": 300.0}, 300.0),
+    ({"kind": "table", "table_t_s": [0.0, 100.0, 400.0], "omega_rad_s": [0.0, DEG, 0.0],
+      "table_omega_rad_s": [[0.0, 0.0, 0.0], [DEG, 0.0, 0.0], [0.0, DEG, 0.0]]}, 400.0)])
+@pytest.mark.parametrize("operation", ["extrude", "fixed"])
+def test_steady_from_is_where_every_input_stops_changing(spin, settled, operation):
+    """Every time function is constant after ``steady_from`` (the beam's fast path computes the steps
+    that start there once per step length), and not just before it."""
+    sc = _short("continuum", spin).with_overrides({"deployment.operation": operation})
+    inputs = ScenarioInputs(sc)
+    end = 150.0 if operation == "extrude" else 0.0
+    assert inputs.steady_from == max(settled, end)
+    after = inputs.steady_from + np.array([1e-9, 1.0, 17.0, 500.0])
+    before = inputs.steady_from - np.array([0.0, 5.0]) - 1e-9
+
+    def functions(t):
+        omega, omega_dot = inputs.base_motion(t)
+        return np.column_stack([omega, omega_dot] + [np.asarray(x) for x in inputs.length(t)])
+
+    assert np.all(functions(after) == functions(after[:1]))
+    if inputs.steady_from > 0:
+        assert np.any(functions(before[1:]) != functions(after[:1]))

@@ -1,5 +1,9 @@
 """wispsim: extrusion / retraction of a flexible boom from a rotating base (Banerjee & Kane 1989)."""
 
+from .allocator import reuse_freed_memory
+
+reuse_freed_memory()
+
 from .presets import PRESETS, preset
 from .result import Result
 from .scenario import Scenario, ScenarioError

@@ -65,6 +65,12 @@ class ScenarioInputs:
         return every[(every % 2 == 0) & x | (every % 2 == 1) & y]
 
     @property
+    def steady_from(self) -> float:
+        """Time after which every input is constant (omega, l held; omega_dot = l_dot = l_ddot = 0):
+        steps that start there or later and have the same length have the same coefficients."""
+        return max(self.spin.settled_time, self.deployment.t_end)
+
+    @property
     def breakpoints(self) -> np.ndarray:
         """Times where an input is not smooth (end of deployment, spin breakpoints)."""
         return np.concatenate([[self.deployment.t_end], self.spin.breakpoints])

@@ -39,6 +39,15 @@ class SpinHistory:
             return self.table_t
         return np.zeros(0)
 
+    @property
+    def settled_time(self) -> float:
+        """Time after which omega is constant and omega_dot = 0 (the end of the ramp or the table)."""
+        if self.kind == "spinup":
+            return self.rise_time
+        if self.kind == "table":
+            return float(self.table_t[-1])
+        return 0.0
+
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(omega, omega_dot), each of shape t.shape + (3,)."""
         t = np.asarray(t, float)

@@ -48,11 +48,18 @@ def smooth_pieces(t0: np.ndarray, h: np.ndarray, cut: np.ndarray, timescale: np.
 
 def chebyshev(u: np.ndarray) -> np.ndarray:
     """T_0..T_{PIECE_NODES-1} at u in [-1, 1] by their recurrence, shape u.shape + (PIECE_NODES,)."""
-    T = np.empty(u.shape + (PIECE_NODES,))
-    T[..., 0] = 1.0
-    T[..., 1] = u
+    return np.moveaxis(chebyshev_rows(u), 0, -1)
+
+
+def chebyshev_rows(u: np.ndarray) -> np.ndarray:
+    """The same, polynomial first: shape (PIECE_NODES,) + u.shape (each row contiguous)."""
+    T = np.empty((PIECE_NODES,) + u.shape)
+    T[0] = 1.0
+    T[1] = u
     for k in range(2, PIECE_NODES):
-        T[..., k] = 2 * u * T[..., k - 1] - T[..., k - 2]
+        np.multiply(u, T[k - 1], out=T[k])
+        T[k] *= 2
+        T[k] -= T[k - 2]
     return T
 
 
@@ -113,11 +120,13 @@ class SmoothPropagators:
                 out = np.empty((hi - lo,) + self.at_nodes.shape[2:])
             a, b = self.starts[p], self.ends[p]
             first, last = np.maximum(a, lo), np.minimum(b, hi)
-            count = last - first
-            j = first[:, None] + np.arange(count.max())
-            series = chebyshev(np.minimum(2.0 * (j - a[:, None]) / (b - a - 1)[:, None] - 1, 1.0)) @ self.coef[p]
-            valid = np.arange(count.max()) < count[:, None]
-            out[j[valid] - lo] = series[valid].reshape((-1,) + out.shape[1:])
+            edges = np.concatenate([[0], np.cumsum(last - first)])
+            j = np.arange(edges[-1]) + np.repeat(first - edges[:-1], last - first)
+            piece = np.repeat(np.arange(len(p)), last - first)
+            T = chebyshev_rows(np.minimum(2.0 * (j - a[piece]) / (b - a - 1)[piece] - 1, 1.0))
+            flat = out.reshape(hi - lo, -1)
+            for i, k in enumerate(p):
+                flat[first[i] - lo : last[i] - lo] = T[:, edges[i] : edges[i + 1]].T @ self.coef[k]
             nodes = self.nodes[p]
             inside = (nodes >= lo) & (nodes < hi)
             out[nodes[inside] - lo] = self.at_nodes[p][inside]

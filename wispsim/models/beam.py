@@ -171,12 +171,13 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
     h = np.diff(nodes)
-    sc = prep.scalars(prep.time_functions(np.concatenate([nodes[:-1] + GAUSS[0] * h, nodes[:-1] + GAUSS[1] * h])))
-    starts, run = distinct_runs(h, sc[: len(h)], sc[len(h) :])
+    starts, run = _distinct_steps(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
 
     def exponents(idx):
         steps = starts[idx]
-        return magnus_exponents(prep.augmented(sc[steps]), prep.augmented(sc[len(h) + steps]), h[steps])
+        t0, hs = nodes[steps], h[steps]
+        sc = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
+        return magnus_exponents(prep.augmented(sc[: len(steps)]), prep.augmented(sc[len(steps) :]), hs)
 
     t0 = nodes[:-1][starts]
     propagators = SmoothPropagators(exponents, t0, h[starts], np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
@@ -184,6 +185,16 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
         q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
         yield progress, outputs(prep, times, q, qd, "fast")
+
+
+def _distinct_steps(h, steady: int):
+    """(first step of each run of identical steps, run of every step): the steps from ``steady`` on
+    lie where every input is constant (``ScenarioInputs.steady_from``), so theirs are identical
+    when their lengths are; the steps before are each their own."""
+    if steady >= len(h):
+        return np.arange(len(h)), np.arange(len(h))
+    first, run = distinct_runs(h[steady:])
+    return np.concatenate([np.arange(steady), steady + first]), np.concatenate([np.arange(steady), steady + run])
 
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:
