@@ -90,7 +90,10 @@ class DeploymentPlan:
         return max(self.initial_length, self.final_length)
 
     def distance(self, t):
-        t = np.clip(np.asarray(t, float), 0.0, self.t_end)
+        return self._distance(np.clip(np.asarray(t, float), 0.0, self.t_end))
+
+    def _distance(self, t: np.ndarray) -> np.ndarray:
+        """``distance`` at times already in [0, t_end] (callers that clipped them, the bisection)."""
         if self.operation == "fixed":
             return np.zeros_like(t)
         if self.profile == "paper":
@@ -103,7 +106,7 @@ class DeploymentPlan:
         t = np.asarray(t, float)
         inside = (t >= 0) & (t < self.t_end)
         tc = np.clip(t, 0.0, self.t_end)
-        length = self.initial_length + self.sign * self.distance(tc)
+        length = self.initial_length + self.sign * self._distance(tc)
         if self.operation == "fixed":
             zero = np.zeros_like(t)
             return length, zero, zero
@@ -237,7 +240,8 @@ def _switch_times(p: DeploymentPlan, eps: float) -> np.ndarray:
         return np.zeros(0)
     lo, hi = np.zeros_like(distances), np.full_like(distances, p.t_end)
     for _ in range(56):  # vectorised bisection (56 halvings: below double precision) on the monotone distance(t)
-        mid = 0.5 * (lo + hi)
-        below = p.distance(mid) < distances
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        mid = 0.5 * (lo + hi)  # in [0, t_end]: no clipping needed
+        below = p._distance(mid) < distances
+        np.copyto(lo, mid, where=below)
+        np.copyto(hi, mid, where=~below)
     return 0.5 * (lo + hi)
