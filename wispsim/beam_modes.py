@@ -214,32 +214,37 @@ def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, 
     """(M1, M2) about the exit R from the inertia loads along the beam (Eq. B9):
     M = int_0^l (p - R) x rho a ds, to first order
     M1 = rho l [l_ddot m0 - perp2 (r m0 + l m1)] . Y - rho l^2 int xi a2 dxi,
-    M2 = rho l^2 int xi a1 dxi - rho l [l_ddot m0 - perp2 (r m0 + l m1)] . X."""
+    M2 = rho l^2 int xi a1 dxi - rho l [l_ddot m0 - perp2 (r m0 + l m1)] . X,
+    with, per plane p (rows e_p; the other plane o, s_x = -1, s_y = +1),
+    int xi a_p dxi = m1.Qdd + 2 theta J1.Qd + theta_dot J1.Q + theta^2 J2.Q + s_p 2 w3 (m1.Od + theta J1.O)
+                     + (the rigid-body and spin terms below), Q = e_p q, O = e_o q.
+    The modal projections (m0.Y, m1.Y, ...) are the columns of one product [q, qd, qdd] @ P."""
     w1, w2, w3 = omega.T
     wd1, wd2, wd3 = omega_dot.T
     theta = l_dot / length
     theta_dot = l_ddot / length - theta**2
-    ex, ey = mats.ex, mats.ey
-    dot = lambda v, a: a @ v if v.ndim == 1 else np.einsum("nj,nj->n", v, a)  # noqa: E731
-
-    def lateral(weights_rows, sign_cross):
-        """int xi a_p dxi for the plane with rows ``weights_rows`` (ex or ey), first order in q."""
-        own = dot(mats.m1 * weights_rows, qdd) + 2 * theta * dot(mats.J1 * weights_rows, qd) \
-            + theta_dot * dot(mats.J1 * weights_rows, q) + theta**2 * dot(mats.J2 * weights_rows, q)
-        other = ey if weights_rows is ex else ex
-        cross = sign_cross * 2 * w3 * (dot(mats.m1 * other, qd) + theta * dot(mats.J1 * other, q))
-        return own + cross
-
+    (m0y, m1y, J1y, J2y, m1x, J1x, m0x, J2x, J1y_d, m1x_d, J1x_d, m1y_d, m1y_dd, m1x_dd) = \
+        (np.concatenate([q, qd, qdd], axis=1) @ _moment_projections(mats.nu)).T
     perp2 = w1**2 + w2**2
-    a3w = l_ddot[:, None] * mats.m0 - perp2[:, None] * (r * mats.m0 + length[:, None] * mats.m1)
-    m1x, m1y = dot(mats.m1 * ex, q), dot(mats.m1 * ey, q)
-    int_a1 = lateral(ex, -1) + (w1 * w2 - wd3) * m1y - (w2**2 + w3**2) * m1x \
-        + w2 * l_dot + (wd2 + w1 * w3) * (r / 2 + length / 3)
-    int_a2 = lateral(ey, +1) + (wd3 + w1 * w2) * m1x - (w1**2 + w3**2) * m1y \
-        - w1 * l_dot + (w2 * w3 - wd1) * (r / 2 + length / 3)
-    M1 = rho * length * np.einsum("nj,nj->n", a3w * ey, q) - rho * length**2 * int_a2
-    M2 = rho * length**2 * int_a1 - rho * length * np.einsum("nj,nj->n", a3w * ex, q)
+    lever = r / 2 + length / 3
+    int_a1 = m1x_dd + 2 * theta * J1x_d + theta_dot * J1x + theta**2 * J2x - 2 * w3 * (m1y_d + theta * J1y) \
+        + (w1 * w2 - wd3) * m1y - (w2**2 + w3**2) * m1x + w2 * l_dot + (wd2 + w1 * w3) * lever
+    int_a2 = m1y_dd + 2 * theta * J1y_d + theta_dot * J1y + theta**2 * J2y + 2 * w3 * (m1x_d + theta * J1x) \
+        + (wd3 + w1 * w2) * m1x - (w1**2 + w3**2) * m1y - w1 * l_dot + (w2 * w3 - wd1) * lever
+    M1 = rho * length * (l_ddot * m0y - perp2 * (r * m0y + length * m1y)) - rho * length**2 * int_a2
+    M2 = rho * length**2 * int_a1 - rho * length * (l_ddot * m0x - perp2 * (r * m0x + length * m1x))
     return M1, M2
+
+
+@lru_cache(maxsize=16)
+def _moment_projections(nu: int) -> np.ndarray:
+    """Columns of ``root_moment``'s projections of [q, qd, qdd] (3 nu rows), in its unpacking order."""
+    mats = matrices(nu)
+    ex, ey, z = mats.ex, mats.ey, np.zeros(nu)
+    cols = [(mats.m0 * ey, 0), (mats.m1 * ey, 0), (mats.J1 * ey, 0), (mats.J2 * ey, 0), (mats.m1 * ex, 0),
+            (mats.J1 * ex, 0), (mats.m0 * ex, 0), (mats.J2 * ex, 0), (mats.J1 * ey, 1), (mats.m1 * ex, 1),
+            (mats.J1 * ex, 1), (mats.m1 * ey, 1), (mats.m1 * ey, 2), (mats.m1 * ex, 2)]
+    return np.column_stack([np.concatenate([v if k == part else z for k in range(3)]) for v, part in cols])
 
 
 def elastic_root_moment(mats: BeamMatrices, length, EI, EJ, rho, zeta, q, qd, l_dot):

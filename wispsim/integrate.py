@@ -213,7 +213,7 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     for b in range(nb):
         starts[b] = s
         s = P[b, -1] @ s
-    inner = (P @ starts[:, None, :, None]).reshape(nb * B, n)[:N]
+    inner = (P.reshape(nb, B * n, n) @ starts[:, :, None]).reshape(nb * B, n)[:N]
     return np.concatenate([s0[None, :], inner])
 
 

@@ -227,10 +227,7 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
     M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
     (x, dx), (y, dy) = (_plane_samples(prep, q, rows, moving)
                         for rows, moving in zip((prep.mats.ex, prep.mats.ey), prep.base.moving_planes()))
-    dx *= dx
-    dy *= dy
-    dx += dy
-    slope = np.arctan(np.sqrt(dx.max(axis=1)) / length)
+    slope = np.arctan(np.sqrt(_largest_square_sum(dx, dy, len(t_out))) / length)
     n = np.full(len(t_out), SHAPE_SAMPLES)
     return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=np.full(len(t_out), prep.r),
                   tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd,
@@ -240,12 +237,23 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
 
 
 def _plane_samples(prep: Prepared, q, rows, moving):
-    """One plane's deflections and xi-slopes at the shape samples (T, SHAPE_SAMPLES); zeros for a
-    plane at rest (``ScenarioInputs.moving_planes``)."""
+    """One plane's deflections and xi-slopes at the shape samples (T, SHAPE_SAMPLES); zeros and
+    None for a plane at rest (``ScenarioInputs.moving_planes``)."""
     if not moving:
-        return np.zeros((len(q), SHAPE_SAMPLES)), np.zeros((len(q), SHAPE_SAMPLES))
+        return np.zeros((len(q), SHAPE_SAMPLES)), None
     Q = q[:, rows.astype(bool)]
     return Q @ prep.phi_samples.T, Q @ prep.dphi_samples.T
+
+
+def _largest_square_sum(dx, dy, rows: int) -> np.ndarray:
+    """max over the samples of dx^2 + dy^2 per row (a plane at rest given as None); overwrites dx, dy."""
+    moving = [d for d in (dx, dy) if d is not None]
+    if len(moving) < 2:
+        return np.maximum(moving[0].max(axis=1) ** 2, moving[0].min(axis=1) ** 2) if moving else np.zeros(rows)
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx.max(axis=1)
 
 
 @lru_cache(maxsize=16)
