@@ -17,6 +17,7 @@ What is checked, and against what:
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -25,7 +26,8 @@ import wispsim
 from wispsim.deployment import plan
 from wispsim.inputs import ScenarioInputs
 from wispsim.models import chain as linear_chain
-from wispsim.models.nonlinear import Model, Stage, modal_eigensystem, simulate_nonlinear, switch_state
+from wispsim.models.nonlinear import (Model, NonlinearError, Stage, _g_and_p, modal_eigensystem, simulate_nonlinear,
+                                      switch_state)
 from wispsim.scenario import Scenario
 
 try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
@@ -137,6 +139,34 @@ def test_small_deflection_limits():
     lam, V, Vi = modal_eigensystem(st)
     assert np.max(np.abs(V @ Vi - np.eye(N))) < 1e-12
     assert np.max(np.abs(Jl @ V - V * lam)) < 1e-12 * np.max(np.abs(Jl))
+
+
+def _p_series(w: float) -> float:
+    """p(w) = (1 - arctan(sqrt w)/sqrt w)/w = sum_k (-1)^k w^k/(2k + 3), summed in exact fractions
+    (w < 0.6: 140 terms, remainder below 1e-31)."""
+    W = Fraction(w)
+    return float(sum(Fraction((-1) ** k, 2 * k + 3) * W**k for k in range(140)))
+
+
+def test_joint_rotation_factor_is_the_arctangent():
+    """g(w) = arctan(sqrt w)/sqrt w and p(w) = (1 - g)/w (the finite joint rotation, docs/nonlinear.md)
+    against math.atan and the arctangent's series summed exactly, on both sides of the switch to the
+    series at w = 1e-3 and across it (a coefficient of the series one off changes p by 2e-14 there)."""
+    below = np.array([0.0, 1e-9, 2e-4, 7e-4, 9.99e-4])
+    above = np.array([1e-3, 2e-3, 0.05, 0.3, 0.55])
+    for w in (below, above, np.concatenate([below, above])):
+        g, p = _g_and_p(w)
+        sq = np.sqrt(np.maximum(w, 1e-300))
+        g_atan = np.where(w > 0, np.arctan(sq) / sq, 1.0)
+        p_exact = np.array([_p_series(float(v)) for v in w])
+        assert np.allclose(g, g_atan, rtol=1e-15, atol=0)
+        assert np.allclose(g, 1.0 - w * p_exact, rtol=1e-15, atol=0)
+        series = w < 1e-3  # p by the series: to round-off; by (1 - g)/w: g's round-off over w
+        assert np.allclose(p[series], p_exact[series], rtol=1e-15, atol=0)
+        assert np.allclose(p[~series], p_exact[~series], rtol=0, atol=4e-16 / w[~series].clip(max=1.0))
+    g, p = _g_and_p(np.array([4.0, 25.0]))  # beyond the series' radius: only the arctangent
+    assert np.allclose(g, [math.atan(2.0) / 2.0, math.atan(5.0) / 5.0], rtol=1e-15, atol=0)
+    assert np.allclose(p, (1.0 - g) / np.array([4.0, 25.0]), rtol=1e-15, atol=0)
 
 
 # ------------------------------------------------------------------------------------ invariants
@@ -329,3 +359,115 @@ def test_result_has_the_linear_models_fields():
     shape = r.shape(len(r.t) - 1)
     link = np.linalg.norm(np.diff(shape, axis=0), axis=1)
     assert np.allclose(link, r.link_length)
+
+
+# ------------------------------------------------------------------------------------ solver paths
+def _spinup_chain(n=3, L=4.0, zeta=0.0):
+    """A fixed-length chain spun up by Eq. 33 over two periods, and the same inputs written by the
+    truth model (its own Eq. 33; d = r + L)."""
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    w = np.array([0.35, -0.25, 0.3]) * Os
+    rise = 4 * math.pi / Os
+    raw = fixed_scenario(n, L, w, zeta=zeta, hold=2 * rise).to_dict()
+    raw["spin"].update(kind="spinup", rise_time_s=rise)
+    sc = Scenario.from_dict(raw)
+    omega, omega_dot = ec.spinup(w, rise)
+    d = sc.chain["exit_offset_m"] + L
+    return ch, Os, sc, ec.Inputs(omega, omega_dot, lambda t: d, lambda t: 0.0, lambda t: 0.0), rise
+
+
+def test_linearised_model_is_the_exact_linearisation_and_counts_its_evaluations():
+    """Model(linearised=True) (the calibration mode) against the truth's linearisation of the exact
+    chain about the straight configuration, at two times of a spin-up (a value kept for another time
+    would show): a deflected state (deflections of twice the link: the model is linear), a state
+    that moves without deflection, and rest; ``n_rhs`` counts the right-hand sides it evaluated."""
+    n, L = 3, 4.0
+    ch, Os, sc, inputs, rise = _spinup_chain(n, L)
+    m = Model(sc, linearised=True)
+    st = m.stage(n)
+    calls = []
+    exact_rhs = st.rhs
+    st.rhs = lambda *a, **k: calls.append(1) or exact_rhs(*a, **k)
+    rng = np.random.default_rng(11)
+    deflected = np.concatenate([rng.normal(size=2 * n) * 2 * L, rng.normal(size=2 * n) * L * Os])
+    moving = np.concatenate([np.zeros(2 * n), rng.normal(size=2 * n) * 0.1 * L * Os])
+    rest = np.zeros(4 * n)
+    expected = 0
+    for t, cases in ((0.3 * rise, ((deflected, 3), (moving, 2), (rest, 0))), (0.7 * rise, ((rest, 1), (moving, 2)))):
+        Ju, Jv, a0 = ec.linearize(ch, t, inputs)
+        for y, evaluations in cases:
+            u, ud = y[: 2 * n], y[2 * n :]
+            want = np.concatenate([ud, a0 + Ju @ u + Jv @ ud])
+            got = m.deriv(t, y, n)
+            assert np.max(np.abs(got - want)) < 1e-8 * np.max(np.abs(want))  # measured 2e-10
+            expected += evaluations
+            assert m.n_rhs == len(calls) == expected
+
+
+def test_finite_difference_jacobian_is_the_exact_linearisation():
+    """The "fd" linearisation of the exponential integrator: Model.jacobian at the straight chain
+    against the truth's [[0, I], [J_u, J_udot]] of the exact chain (centrifugal and gyroscopic terms)."""
+    n, L = 3, 4.0
+    ch, Os, sc, inputs, rise = _spinup_chain(n, L)
+    m = Model(sc, linearisation="fd")
+    for t in (0.4 * rise, 1.5 * rise):
+        Ju, Jv, _ = ec.linearize(ch, t, inputs)
+        want = np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]])
+        J = m.jacobian(t, np.zeros(4 * n), n)
+        assert np.max(np.abs(J - want)) < 1e-8 * np.max(np.abs(want))  # measured 3e-11
+
+
+def test_linearised_steady_spin_is_the_linear_equilibrium_and_failures_are_named():
+    """The linearised model's steady-spin state solves the truth's linearised statics
+    J_u u + a0 = 0; a Newton iteration cut short and a chain with no unique equilibrium (no
+    stiffness, no spin) raise a NonlinearError that says so."""
+    n, L = 5, 2.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    omega = np.array([0.3 * Os, 0.0, 0.3 * Os])
+    sc = fixed_scenario(n, L, omega, zeta=0.05, hold=20.0, initial="steady_spin")
+    Ju, _, a0 = ec.linearize(ch, 0.0, ec.Inputs.constant(omega, sc.chain["exit_offset_m"] + L))
+    u_lin = np.linalg.solve(Ju, -a0)
+    u = Model(sc, linearised=True).steady_state(0.0, n)
+    assert np.max(np.abs(u - u_lin)) < 1e-7 * np.max(np.abs(u_lin))
+    with pytest.raises(NonlinearError, match="Newton did not converge"):
+        Model(sc).steady_state(0.0, n, max_iter=1)
+    raw = sc.to_dict()
+    raw["boom"].update(EI_Nm2=0.0, EJ_Nm2=0.0)
+    raw["spin"]["omega_rad_s"] = [0.0, 0.0, 0.0]
+    with pytest.raises(NonlinearError, match="no steady-spin equilibrium.*use initial_state = rest_undeformed"):
+        Model(Scenario(raw)).steady_state(0.0, n)
+
+
+def test_radau_path_follows_the_exact_chain():
+    """The solve_ivp path with its analytic Jacobian (method "Radau") from a deflected state against
+    the truth's own integration of the exact equations (scipy DOP853 on the dense Lagrangian)."""
+    n, L, omega, T, sc, y0 = _deflected_chain()
+    y0 = 0.2 * y0  # tip link ~0.05 rad: Radau's constant Jacobian (no spin, straight) stays close
+    t = np.linspace(0.0, 0.1 * T, 3)
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    U, Ud = ec.simulate_nonlinear(ch, ec.Inputs.constant(omega, L), y0[: 2 * n], y0[2 * n :], t, rtol=1e-9, atol=1e-12)
+    Y = Model(sc, method="Radau", rtol=1e-7).propagate(y0, n, t)
+    assert np.max(np.abs(Y[:, : 2 * n] - U)) < 1e-7 * np.max(np.abs(U))  # measured 1.1e-10
+    assert np.max(np.abs(Y[:, 2 * n :] - Ud)) < 1e-7 * np.max(np.abs(Ud))  # 2.2e-9
+
+
+def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_frequencies():
+    """simulate_stream of the nonlinear chain: one window, the whole run; its spinning frequencies are
+    those of the exact chain linearised about the straight configuration (the truth's J_u, J_udot)."""
+    n, L = 2, 6.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    omega = np.array([0.4 * Os, 0.0, 0.25 * Os])
+    sc = fixed_scenario(n, L, omega, hold=10.0, dt=1.0).with_overrides({"model": "nonlinear"})
+    parts = list(wispsim.simulate_stream(sc))
+    whole = wispsim.simulate(sc)
+    assert len(parts) == 1 and parts[0][0] == 1.0
+    assert np.array_equal(parts[0][1].t, whole.t) and np.array_equal(parts[0][1].tip_y, whole.tip_y)
+    assert np.array_equal(parts[0][1].root_moment, whole.root_moment)
+    Ju, Jv, _ = ec.linearize(ch, 0.0, ec.Inputs.constant(omega, sc.chain["exit_offset_m"] + L))
+    lam = np.linalg.eigvals(np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]]))
+    want = np.sort(np.abs(lam.imag[lam.imag > 0]))
+    f = wispsim.spinning_frequencies(sc, (n + 1) * L)
+    assert f["n"] == n and np.allclose(f["spinning"], want, rtol=1e-7, atol=0)

@@ -312,12 +312,6 @@ class Stage:
         bk += force * self._im
         return bk, RR, c
 
-    def accelerations(self, u, ud, w, wd, d, d_dot, d_ddot, damping=True):
-        """(rddot, r, rdot, c), each (n, 3) (see ``core``)."""
-        rdd, RR, c = self.core(np.concatenate([u, ud]), np.asarray(w, float), np.asarray(wd, float), d, d_dot,
-                               d_ddot, damping)
-        return rdd.T, RR[:3].T, RR[3:].T, c.T
-
     def rhs(self, y, w, wd, d, d_dot, d_ddot, damping=True):
         rdd = self.core(y, w, wd, d, d_dot, d_ddot, damping)[0]
         return np.concatenate((y[2 * self.n :], rdd[0], rdd[1]))
@@ -643,10 +637,10 @@ class Model:
                 self._f0.clear()
             f0 = self._f0[key] = st.rhs(np.zeros_like(y), *inp)
             self.n_rhs += 1
-        size = np.abs(y[: 2 * n]).max()
-        if size == 0.0 and not np.any(y):
+        size = np.abs(y).max()  # the whole state: a deflection-free state may still move
+        if size == 0.0:
             return f0
-        eps = 1e-5 * self.L / max(size, 1e-300)
+        eps = 1e-5 * self.L / size
         self.n_rhs += 2
         return f0 + (st.rhs(eps * y, *inp) - st.rhs(-eps * y, *inp)) / (2.0 * eps)
 
@@ -836,10 +830,10 @@ class Model:
             inp = self.inputs(float(t), int(n))
             X[i, :n], Y[i, :n] = y[:n], y[n : 2 * n]
             if self.linearised:  # the linearised Eq. 52 (directional central difference about 0)
-                size = np.abs(y[: 2 * n]).max()
-                eps = 1e-5 * self.L / max(size, 1e-300)
+                size = np.abs(y).max()
                 M[i] = st.root_moment(np.zeros_like(y), *inp, prep.r)
                 if size > 0:
+                    eps = 1e-5 * self.L / size
                     M[i] += (st.root_moment(eps * y, *inp, prep.r) - st.root_moment(-eps * y, *inp, prep.r)) / (2 * eps)
             else:
                 M[i] = st.root_moment(y, *inp, prep.r)
