@@ -16,6 +16,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from ..scenario import Scenario, ScenarioError
 from .sinks import open_sink
 from .spec import MAX_SWEEP_ROWS, METRIC_COLUMNS, SweepSpec, build_scenario, load_spec
 from .table import frame
@@ -60,7 +61,7 @@ def retain_heap() -> bool:
     return all(mallopt(param, value) == 1 for param, value in SWEEP_MALLOC)
 
 
-def run_chunk(base: dict, items: list[tuple[int, dict]]) -> list[dict]:
+def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict]:
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
     The Dask task and the in-process unit of work (same code, so both give identical floats). A
@@ -68,6 +69,10 @@ def run_chunk(base: dict, items: list[tuple[int, dict]]) -> list[dict]:
     keeps freed heap for the next scenario (``retain_heap``).
     """
     retain_heap()
+    try:
+        base = Scenario.from_dict(base)  # once: each row then checks only the fields it changes
+    except ScenarioError:
+        pass  # every row reports the base's errors
     out = []
     with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported as an error row
         for row, overrides in items:

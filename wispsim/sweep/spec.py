@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..presets import PRESETS, preset
-from ..scenario import FIELDS, MAX_JSON_BYTES, Scenario, ScenarioError
+from ..scenario import MAX_JSON_BYTES, Scenario, ScenarioError, dotted_names, field_spec
 
 MAX_SWEEP_ROWS = 100_000  # default cap on the number of rows in one sweep (the dashboard passes 2 500)
 DEG = math.pi / 180.0
@@ -50,17 +50,13 @@ def field_kind(dotted: str) -> str | None:
     """Kind of a scenario field by its dotted JSON name ("float", "int", ...); "pseudo"; or None."""
     if dotted in PSEUDO_FIELDS:
         return "pseudo"
-    section, _, name = dotted.rpartition(".")
-    if section not in FIELDS or (section == "" and "." in dotted):
-        return None
-    spec = FIELDS[section].get(name)
+    spec = field_spec(dotted)
     return None if spec is None else spec.kind
 
 
 def known_fields() -> list[str]:
     """Every field an axis may name: the scenario's dotted JSON names and the pseudo-fields."""
-    out = [name if not section else f"{section}.{name}" for section, fields in FIELDS.items() for name in fields]
-    return out + list(PSEUDO_FIELDS)
+    return dotted_names() + list(PSEUDO_FIELDS)
 
 
 NUMERIC_KINDS = ("float", "opt_float", "int", "float_or_list", "pseudo")
@@ -402,20 +398,18 @@ def _derived_omega(spin: dict, pseudo: dict) -> list[float]:
     return [mag * c for c in u]
 
 
-def build_scenario(base: dict, overrides: dict) -> Scenario:
-    """The base scenario data with axis values (real fields first, then pseudo-fields), validated once."""
-    raw = copy.deepcopy(base)
-    pseudo = {}
-    for dotted, value in overrides.items():
-        if dotted in PSEUDO_FIELDS:
-            pseudo[dotted] = value
-            continue
-        section, _, name = dotted.rpartition(".")
-        (raw.setdefault(section, {}) if section else raw)[name] = copy.deepcopy(value)
+def build_scenario(base: dict | Scenario, overrides: dict) -> Scenario:
+    """The base scenario with axis values (real fields first, then pseudo-fields).
+
+    base: a Scenario, or scenario data (validated first). Only the changed fields and the
+    cross-field rules are checked for each scenario (``Scenario.with_overrides``)."""
+    base = base if isinstance(base, Scenario) else Scenario.from_dict(base)
+    real = {d: v for d, v in overrides.items() if d not in PSEUDO_FIELDS}
+    pseudo = {d: v for d, v in overrides.items() if d in PSEUDO_FIELDS}
     if pseudo:
-        spin = raw.get("spin", {})
-        spin["omega_rad_s"] = _derived_omega(spin, pseudo)
-    return Scenario.from_dict(raw)
+        spin = {**base.spin, **{d[len("spin."):]: v for d, v in real.items() if d.startswith("spin.")}}
+        real["spin.omega_rad_s"] = _derived_omega(spin, pseudo)
+    return base.with_overrides(real)
 
 
 

@@ -1,0 +1,144 @@
+"""A sweep row's own work outside the solver, checked against the plain way of doing it.
+
+A row's scenario is checked field by field only where it changes the (already valid) base; here
+every outcome, a scenario or the validator's errors, equals validating the whole merged scenario
+with ``Scenario.from_dict``. A chain's link rotation equals its definition evaluated link by link,
+and a sweep process reuses the heap a scenario frees instead of faulting it in again.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import math
+import resource
+
+import numpy as np
+import pytest
+
+import wispsim
+from wispsim.result import Result
+from wispsim.scenario import Scenario, ScenarioError
+
+sw = importlib.import_module("wispsim.sweep")
+sweep_run = importlib.import_module("wispsim.sweep.run")
+DEG = math.pi / 180
+
+
+def merged_then_validated(base: Scenario, overrides: dict):
+    """The whole merged scenario through the one validator: the Scenario, or its (field, message) list."""
+    raw = copy.deepcopy(base.data)
+    for dotted, value in overrides.items():
+        section, _, name = dotted.rpartition(".")
+        (raw[section] if section else raw)[name] = copy.deepcopy(value)
+    try:
+        return Scenario.from_dict(raw)
+    except ScenarioError as exc:
+        return exc.errors
+
+
+def outcome(fn):
+    try:
+        return fn()
+    except ScenarioError as exc:
+        return exc.errors
+
+
+FIG1 = wispsim.preset("fig1")
+TABLE = FIG1.with_overrides({"spin.kind": "table", "spin.table_t_s": [0.0, 100.0],
+                             "spin.table_omega_rad_s": [[0.0, 0.0, 0.0], [DEG, 0.0, 0.0]]})
+CASES = [
+    (FIG1, {"deployment.duration_s": 900.0, "spin.omega_rad_s": [0.5 * DEG, 0.0, 0.1 * DEG]}),
+    (FIG1, {"chain.modes": 6, "chain.damping_ratio": [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]}),
+    (FIG1, {"boom.EI_Nm2": 1e5, "boom.EJ_Nm2": None, "model": "continuum", "initial_state": "steady_spin"}),
+    (FIG1, {"deployment.profile": "smooth", "deployment.duration_s": None, "output.dt_s": 2}),
+    (TABLE, {"spin.table_omega_rad_s": [[0.0, 0.0, 0.0], [0.0, DEG, 0.0]]}),
+    # rejected: one field, several fields (the validator's order, not the overrides'), cross-field rules
+    (FIG1, {"deployment.duration_s": -5.0}),
+    (FIG1, {"spin.rise_time_s": "soon", "boom.youngs_modulus_Pa": 0.0, "model": "quantum"}),
+    (FIG1, {"chain.modes": 3, "chain.damping_ratio": [0.1, 0.2]}),
+    (FIG1, {"chain.link_length_m": 20.0}),
+    (FIG1, {"deployment.duration_s": 1600.0}),
+    (FIG1, {"deployment.final_length_m": 10.0}),
+    (FIG1, {"spin.omega_rad_s": [0.6, 0.0, 0.0]}),
+    (FIG1, {"output.dt_s": 0.01, "deployment.hold_s": 5000.0}),
+    (TABLE, {"spin.table_t_s": [0.0, 0.0]}),
+    (FIG1, {"chain.modes": 2.0, "deployment.hold_s": 0}),  # integral float and int: normalised alike
+]
+
+
+@pytest.mark.parametrize("base, overrides", CASES)
+def test_checking_only_the_changed_fields_is_validating_the_whole_scenario(base, overrides):
+    plain = merged_then_validated(base, overrides)
+    fast = outcome(lambda: base.with_overrides(overrides))
+    assert fast == plain
+    if isinstance(plain, Scenario):
+        assert fast.to_json() == plain.to_json()  # same types too (int vs float)
+        assert outcome(lambda: sw.build_scenario(base, overrides)) == plain
+        assert outcome(lambda: sw.build_scenario(base.to_dict(), overrides)) == plain
+
+
+def test_pseudo_fields_and_errors_on_a_scenario_base_equal_those_on_its_data():
+    for ov in ({"spin.rate_deg_s": 2.0, "deployment.duration_s": 700.0}, {"spin.tilt": 0.6, "spin.rate_deg_s": 0.5},
+               {"spin.rate_deg_s": 40.0}, {"spin.tilt": 1.5}, {"spin.kind": "table", "spin.rate_deg_s": 1.0},
+               {"spin.omega_rad_s": [0.0, 0.0, 0.0], "spin.rate_deg_s": 1.0}):
+        assert outcome(lambda: sw.build_scenario(FIG1, ov)) == outcome(lambda: sw.build_scenario(FIG1.to_dict(), ov))
+    with pytest.raises(ScenarioError, match="known: name, description, model"):
+        FIG1.with_overrides({"deployment.nope": 1})
+
+
+def test_a_changed_scenario_shares_no_mutable_data_with_its_base():
+    new_omega = [0.1 * DEG, 0.0, 0.0]
+    s = TABLE.with_overrides({"spin.omega_rad_s": new_omega, "deployment.hold_s": 10.0})
+    s.data["spin"]["table_omega_rad_s"][1][0] = 99.0
+    s.data["spin"]["omega_rad_s"][0] = 99.0
+    s.data["chain"]["modes"] = 99
+    assert TABLE.spin["table_omega_rad_s"][1][0] == DEG and TABLE.chain["modes"] == 4
+    assert new_omega[0] == 0.1 * DEG
+
+
+def test_a_base_the_validator_rejects_gives_error_rows_naming_its_field():
+    base = FIG1.to_dict()
+    base["chain"]["modes"] = 5
+    recs = sw.run_chunk(base, [(0, {"deployment.hold_s": 10.0}), (1, {"chain.modes": 2})])
+    assert recs[0]["status"] == "error" and "chain.modes: value 5 must be even" in recs[0]["error"]
+    assert recs[1]["status"] == "error" and "chain.modes" in recs[1]["error"]
+
+
+def link_by_link(x, y, n, L):
+    """Largest link angle to b3 at each time: the links P_k P_k+1 (k < n) and P_n P_n+1 (P_n+1 on the axis)."""
+    out = []
+    for xi, yi, ni in zip(x, y, n):
+        links = [math.hypot(xi[k] - xi[k + 1], yi[k] - yi[k + 1]) for k in range(ni - 1)]
+        links.append(math.hypot(xi[ni - 1], yi[ni - 1]))
+        out.append(math.atan(max(links) / L))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
+def test_link_rotation_is_the_largest_link_angle_link_by_link(order):
+    rng = np.random.default_rng(7)
+    T, n_max, L = 40, 6, 2.5
+    n = rng.integers(1, n_max + 1, size=T)
+    x, y = rng.normal(size=(T, n_max)), rng.normal(size=(T, n_max))
+    for i, k in enumerate(n):
+        x[i, k:] = y[i, k:] = np.nan  # beyond the current stage, as the models store them
+    res = Result(scenario=FIG1, t=np.arange(T, dtype=float), length=np.zeros(T), n_links=n, d=np.zeros(T),
+                 tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=np.zeros(T), root_moment_2=np.zeros(T),
+                 q=np.zeros((T, 0)), qdot=np.zeros((T, 0)), x_particles=np.asarray(x, order=order),
+                 y_particles=np.asarray(y, order=order), omega=np.zeros((T, 3)), switch_times=np.zeros(0),
+                 deployment_duration=0.0, link_length=L, exit_offset=0.0)
+    np.testing.assert_allclose(res.link_rotation, link_by_link(x, y, n, L), rtol=1e-15, atol=0)
+
+
+def test_a_sweep_process_reuses_the_heap_a_scenario_frees():
+    if not sweep_run.retain_heap():
+        pytest.skip("not glibc: mallopt is not available")
+    spec = sw.parse_spec({"base": "fig1", "set": {"deployment.hold_s": 60.0},
+                          "axes": [{"field": "spin.rate_deg_s", "values": [0.5, 1.0, 1.5, 2.0]}]})
+    items = [(r, spec.overrides(r)) for r in range(spec.n_rows)]
+    sw.run_chunk(spec.base, items)  # warm: modal tables, plan cache, heap grown once
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    sw.run_chunk(spec.base, items)
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / len(items)
+    assert faults < 100  # ~500 per scenario when glibc returns the freed heap top to the kernel each time
