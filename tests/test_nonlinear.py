@@ -231,6 +231,29 @@ def test_switch_state_is_exact():
     y2 = switch_state(y, n, n - 1)
     assert y2.size == 4 * (n - 1)
     assert np.array_equal(y2.reshape(4, n - 1), y.reshape(4, n)[:, :-1])
+    with pytest.raises(ValueError, match="a switch changes n by one, not 4 -> 6"):
+        switch_state(y, n, n + 2)
+
+
+def test_root_moment_is_eq52_of_the_exact_chain():
+    """Eq. 52 exact, (r_k - r b3) x m_k a_k summed, against the truth's (dense Lagrangian
+    accelerations, its own kinematics) at strongly deflected, moving states with all three spin
+    components and an exit offset; the third component (about b3) included."""
+    n, L, r = 4, 1.7, 0.45
+    st = Stage.build(n, RHO, EI, EJ, L, 0.0)
+    ch = ec.ChainParams(n, L, RHO, EI, EJ, r)
+    Os = ch.omega_ref
+    rng = np.random.default_rng(21)
+    for _ in range(3):
+        u = rng.normal(size=2 * n) * 0.12 * L
+        ud = rng.normal(size=2 * n) * 0.3 * L * Os
+        w, wd = rng.normal(size=3) * Os, rng.normal(size=3) * Os**2
+        d, dd, ddd = r + 0.6, 0.2 * L * Os, -0.3 * L * Os**2
+        inp = ec.Inputs(lambda t: w, lambda t: wd, lambda t: d, lambda t: dd, lambda t: ddd)
+        udd = ec.accelerations(ch, u, ud, 0.0, inp)
+        want = ec.root_moment_exact(ch, 0.0, u, ud, udd, inp)[0]
+        got = st.root_moment(np.concatenate([u, ud]), w, wd, d, dd, ddd, r)
+        assert np.max(np.abs(got - want)) < 1e-12 * np.max(np.abs(want))
 
 
 def test_steady_spin_is_the_nonlinear_equilibrium():
@@ -471,3 +494,28 @@ def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_freque
     want = np.sort(np.abs(lam.imag[lam.imag > 0]))
     f = wispsim.spinning_frequencies(sc, (n + 1) * L)
     assert f["n"] == n and np.allclose(f["spinning"], want, rtol=1e-7, atol=0)
+
+
+def test_runs_on_given_times_and_across_nearly_equal_breakpoints_follow_the_exact_chain():
+    """Model.integrate on times of its own (not the scenario's output grid), and a spin table of
+    constant rows with two times 5e-12 s apart (a piece shorter than the run's resolution, skipped):
+    both follow the truth's integration of the exact chain set spinning from rest."""
+    n, L = 1, 6.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    omega = np.array([0.3, -0.2, 0.25]) * Os
+    T = 2 * math.pi / Os
+    sc = fixed_scenario(n, L, omega, hold=2 * T, dt=T / 8)
+    t = np.array([0.0, 0.37, 1.13, 1.61]) * T
+    U, _ = ec.simulate_nonlinear(ch, ec.Inputs.constant(omega, L), np.zeros(2 * n), np.zeros(2 * n), t,
+                                 rtol=1e-8, atol=1e-11)
+    m = Model(sc, tol=1e-5)
+    t_run, n_run, states = m.integrate(t)
+    assert np.array_equal(t_run, t) and list(n_run) == [n] * 4
+    Y = np.array(states)[:, : 2 * n]
+    assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))  # measured 4e-9
+    raw = sc.to_dict()
+    raw["spin"].update(kind="table", table_t_s=[0.0, 0.5 * T, 0.5 * T + 5e-12, 2 * T], table_omega_rad_s=[list(omega)] * 4)
+    table = Model(Scenario.from_dict(raw), tol=1e-5)
+    Y = np.array(table.integrate(t)[2])[:, : 2 * n]
+    assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))

@@ -316,9 +316,9 @@ class Stage:
         rdd = self.core(y, w, wd, d, d_dot, d_ddot, damping)[0]
         return np.concatenate((y[2 * self.n :], rdd[0], rdd[1]))
 
-    def root_moment(self, y, w, wd, d, d_dot, d_ddot, exit_offset, damping=True):
+    def root_moment(self, y, w, wd, d, d_dot, d_ddot, exit_offset):
         """Eq. 52 exact: sum_k (r_k - r b3) x m_k a_k, a_k = rddot_k + c_k. Returns the 3-vector (B)."""
-        rdd, RR, c = self.core(y, np.asarray(w, float), np.asarray(wd, float), d, d_dot, d_ddot, damping)
+        rdd, RR, c = self.core(y, np.asarray(w, float), np.asarray(wd, float), d, d_dot, d_ddot)
         rR = RR[:3].copy()
         rR[2] -= exit_offset
         f = self.m * (rdd + c)
