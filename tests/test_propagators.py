@@ -2,19 +2,20 @@
 propagators exponentiated step by step."""
 
 import numpy as np
+import pytest
 
 from wispsim.integrate import exponentials
 from wispsim.propagators import MIN_PIECE_STEPS, SmoothPropagators
 
 
 def _oscillator(frequency, force):
-    """Magnus-type exponents of x'' = -w(t)^2 x + f(t) over steps of 1 s (midpoint values), with
-    a record of the steps asked for."""
+    """Magnus-type exponents of x'' = -w(t)^2 x + f(t) over steps of 1 s (midpoint values) at
+    (fractional) step positions, with a record of the positions asked for."""
     asked = []
 
-    def exponents(idx):
-        asked.extend(np.asarray(idx).tolist())
-        t = np.asarray(idx, float) + 0.5
+    def exponents(position):
+        asked.extend(np.asarray(position).tolist())
+        t = np.asarray(position, float) + 0.5
         X = np.zeros((len(t), 3, 3))
         X[:, 0, 1] = 1.0
         X[:, 1, 0] = -frequency(t) ** 2
@@ -97,14 +98,20 @@ def test_a_smooth_piece_costs_its_nodes_and_two_checks():
     n = 100
     exponents, asked = _oscillator(lambda t: 1.0 + 0.001 * t, lambda t: 0.1 + 0 * t)
     props = _propagators(exponents, n)
-    lobatto = np.rint((n - 1) * (1 - np.cos(np.pi * np.arange(PIECE_NODES) / (PIECE_NODES - 1))) / 2).astype(int)
-    assert np.array_equal(props.nodes[0], lobatto)
+    # Chebyshev-Lobatto points of the steps' start times 0 .. n - 1, and mid-way in the two widest
+    # gaps (the middle one and one of its two equal neighbours)
+    lobatto = (n - 1) * (1 - np.cos(np.pi * np.arange(PIECE_NODES) / (PIECE_NODES - 1))) / 2
     gaps = np.diff(lobatto)
-    widest = np.argsort(gaps)[-2:]
-    assert sorted(asked) == sorted(lobatto.tolist() + (lobatto[widest] + gaps[widest] // 2).tolist())
+    asked_sorted = np.sort(asked)
+    near = lambda x: np.abs(asked_sorted - x).min() < 1e-12 * n  # noqa: E731
+    assert len(asked) == PIECE_NODES + 2 and all(near(x) for x in lobatto)
+    checks = [x for x in asked if not any(abs(x - y) < 1e-9 for y in lobatto)]
+    gap_of = [int(np.searchsorted(lobatto, x)) - 1 for x in checks]
+    assert all(abs(x - (lobatto[g] + gaps[g] / 2)) < 1e-12 * n for x, g in zip(checks, gap_of))
+    assert sorted(gaps[gap_of]) == pytest.approx(sorted(gaps)[-2:], rel=1e-12)
     asked.clear()
     props(0, n)
-    assert asked == []  # nothing more is exponentiated for the steps between the nodes
+    assert asked == []  # nothing more is exponentiated for the steps of the piece
 
 
 def test_one_left_out_step_and_each_runs_own_timescale_bands_start_pieces():
@@ -141,7 +148,7 @@ def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is
     props = SmoothPropagators(exponents, np.arange(n, dtype=float), np.ones(n), cut, np.full(n, 1e4))
     assert len(asked) == PIECE_NODES + 2
     exact = exponentials(exponents(np.arange(n)))
-    for lo, hi in ((3, 40), (MIN_PIECE_STEPS + 2, n), (0, n)):
+    for lo, hi in ((3, MIN_PIECE_STEPS - 2), (MIN_PIECE_STEPS + 2, n), (0, n)):
         E = props(lo, hi)
         assert E.shape == (hi - lo, 3, 3) and np.abs(E - exact[lo:hi]).max() < 1e-11
 
@@ -149,3 +156,20 @@ def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is
 def test_an_empty_run_has_no_pieces():
     props = _propagators(_oscillator(lambda t: 1.0 + 0 * t, lambda t: 0 * t)[0], 0)
     assert props.exact == [] and len(props.starts) == 0
+
+
+@pytest.mark.parametrize("preset, model", [("fig1", "continuum"), ("fig4", "linear")])
+def test_the_fast_paths_interpolate_most_steps(preset, model, monkeypatch):
+    """Both linear models hand their pieces' nodes at the right (fractional) times: a node at the
+    wrong time fails its piece's checks, and the halved pieces end up exponentiated step by step."""
+    import wispsim
+    import wispsim.propagators as propagators
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models import beam, chain
+
+    counted = []
+    monkeypatch.setattr(propagators, "exponentials", lambda X: counted.append(len(X)) or exponentials(X))
+    sc = wispsim.preset(preset).with_overrides({"model": model})
+    result = (beam if model == "continuum" else chain).simulate(ScenarioInputs(sc))
+    # measured: 395 of 1991 steps (Fig. 1, beam), 141 of 600 (Fig. 4, chain)
+    assert 0 < sum(counted) < 0.3 * (len(result.t) - 1)

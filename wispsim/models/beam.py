@@ -61,6 +61,7 @@ class Prepared:
         terms = self.all_terms[:, self.active][:, :, a]
         self.used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))  # terms that act on the active coordinates
         self.terms = terms[self.used].reshape(len(self.used), terms.shape[1] * terms.shape[2])
+        self.terms_by_row = terms[self.used].transpose(0, 2, 1).reshape(len(self.used) * terms.shape[2], terms.shape[1])
 
     def input_timescale(self) -> float:
         """Shortest time over which omega(t) or l(t) change shape (as the chain's)."""
@@ -128,7 +129,8 @@ class Prepared:
         act = self.active
         z = np.concatenate([q[:, act], qd[:, act], np.ones((len(q), 1))], axis=1)
         qdd = np.zeros_like(q)
-        qdd[:, act] = (self.rows(scalars) @ z[:, :, None])[:, :, 0]
+        # sum_c s_c R_c z as one product: (s outer z) against the stacked R_c
+        qdd[:, act] = (scalars[:, :, None] * z[:, None, :]).reshape(len(q), -1) @ self.terms_by_row
         return qdd
 
     def initial_state(self) -> np.ndarray:
@@ -173,9 +175,11 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     h = np.diff(nodes)
     starts, run = _distinct_steps(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
 
-    def exponents(idx):
-        steps = starts[idx]
-        t0, hs = nodes[steps], h[steps]
+    def exponents(position):
+        k = np.floor(position).astype(int)
+        steps = starts[k]
+        hs = h[steps]
+        t0 = nodes[steps] + (position - k) * hs
         sc = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
         return magnus_exponents(prep.augmented(sc[: len(steps)]), prep.augmented(sc[len(steps) :]), hs)
 
@@ -237,23 +241,24 @@ def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
 
 
 def _plane_samples(prep: Prepared, q, rows, moving):
-    """One plane's deflections and xi-slopes at the shape samples (T, SHAPE_SAMPLES); zeros and
-    None for a plane at rest (``ScenarioInputs.moving_planes``)."""
+    """One plane's deflections at the shape samples (T, SHAPE_SAMPLES) and its xi-slopes there,
+    sample first (SHAPE_SAMPLES, T); zeros and None for a plane at rest
+    (``ScenarioInputs.moving_planes``)."""
     if not moving:
         return np.zeros((len(q), SHAPE_SAMPLES)), None
     Q = q[:, rows.astype(bool)]
-    return Q @ prep.phi_samples.T, Q @ prep.dphi_samples.T
+    return Q @ prep.phi_samples.T, prep.dphi_samples @ Q.T
 
 
 def _largest_square_sum(dx, dy, rows: int) -> np.ndarray:
-    """max over the samples of dx^2 + dy^2 per row (a plane at rest given as None); overwrites dx, dy."""
+    """max over the samples (axis 0) of dx^2 + dy^2 (a plane at rest given as None); overwrites dx, dy."""
     moving = [d for d in (dx, dy) if d is not None]
     if len(moving) < 2:
-        return np.maximum(moving[0].max(axis=1) ** 2, moving[0].min(axis=1) ** 2) if moving else np.zeros(rows)
+        return np.abs(moving[0]).max(axis=0) ** 2 if moving else np.zeros(rows)
     dx *= dx
     dy *= dy
     dx += dy
-    return dx.max(axis=1)
+    return dx.max(axis=0)
 
 
 @lru_cache(maxsize=16)

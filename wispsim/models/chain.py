@@ -119,11 +119,14 @@ def _step_propagators(prep: Prepared, nodes, stage):
     in1, in2 = prep.inputs(nodes[:-1] + GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + GAUSS[1] * h, stage)
     starts, run = distinct_runs(stage, h, *in1, *in2)
 
-    def exponents(idx):
-        steps = np.concatenate([starts[idx], len(h) + starts[idx]])
-        A = augmented_matrices(prep.moving, stage[steps % len(h)],
-                               [np.concatenate([a, b])[steps] for a, b in zip(in1, in2)], prep.moving_zeta)
-        return magnus_exponents(A[: len(idx)], A[len(idx) :], h[starts[idx]])
+    def exponents(position):
+        k = np.floor(position).astype(int)
+        steps = starts[k]
+        n, hs = np.tile(stage[steps], 2), h[steps]
+        t0 = nodes[steps] + (position - k) * hs
+        A = augmented_matrices(prep.moving, n, prep.inputs(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]), n),
+                               prep.moving_zeta)
+        return magnus_exponents(A[: len(k)], A[len(k) :], hs)
 
     t0 = nodes[:-1][starts]
     cut = np.isin(t0, prep.breaks)
