@@ -53,6 +53,35 @@ def converged_fig1():
     return r.summary["peak_tip_y_m"], r.summary["peak_root_moment_Nm"]
 
 
+GLIBC_DEFAULT_THRESHOLD_BYTES = 128 << 10  # glibc's static M_MMAP_THRESHOLD / M_TRIM_THRESHOLD
+
+
+def allocator_effect(quick: bool) -> dict | None:
+    """The beam's Fig. 1 with glibc's default allocator thresholds and with wispsim's
+    (``wispsim.allocator``), alternated in one process (CPU time, best of N each); None off glibc."""
+    import ctypes
+
+    from wispsim import allocator
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except AttributeError:
+        return None
+    sc = wispsim.preset("fig1").with_overrides({"model": "continuum"})
+    run = lambda: _answered(beam.simulate(ScenarioInputs(sc)))  # noqa: E731
+    best = {"glibc_default_ms": np.inf, "wispsim_ms": np.inf}
+    for _ in range(3 if quick else 10):
+        for key in best:
+            if key == "glibc_default_ms":
+                mallopt(allocator.M_MMAP_THRESHOLD, GLIBC_DEFAULT_THRESHOLD_BYTES)
+                mallopt(allocator.M_TRIM_THRESHOLD, GLIBC_DEFAULT_THRESHOLD_BYTES)
+            else:
+                allocator.reuse_freed_memory()
+            run()
+            best[key] = min(best[key], 1e3 * best_of(run, 3, time.process_time)[0])
+    return best
+
+
 def _answered(result):
     """A result with its summary worked out (peaks, validity): what every answer includes."""
     result.summary
@@ -120,6 +149,7 @@ def main():
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
     report["frontier"], report["frontier_converged"] = frontier(args.quick)
+    report["allocator"] = allocator_effect(args.quick)
     report["frontier_load"] = os.getloadavg()[0]
 
     f = report["fig1"]
@@ -141,6 +171,10 @@ def main():
     for row in report["frontier"]:
         print(f"  {row['model']:<9} {row['setting']:<10} {row['ms']:8.2f} ms   y1 {100 * row['error_y1']:+7.3f} %   "
               f"M {100 * row['error_M']:+7.3f} %")
+    if report["allocator"]:
+        a = report["allocator"]
+        print(f"  beam nu = 4 with glibc's default allocator thresholds {a['glibc_default_ms']:.2f} ms, "
+              f"with wispsim's {a['wispsim_ms']:.2f} ms")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(report, fh, indent=2)
@@ -206,6 +240,15 @@ def frontier_section(report) -> list[str]:
     out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms; the chain at L = 5 m takes "
             f"{chain5['ms'] / beam4['ms']:.1f}x as long (errors {100 * chain5['error_y1']:+.1f} % / "
             f"{100 * chain5['error_M']:+.1f} %), at L = 0.25 m (about 1 % in M) {chain025['ms'] / beam4['ms']:.0f}x."]
+    a = report.get("allocator")
+    if a:
+        out += ["", "## Memory allocator", "",
+                "A run makes temporaries of 0.1-10 MB (stacks of step matrices). With glibc's default thresholds "
+                "(128 KiB) each is handed back to the system when freed and faulted in again, page by page, on the "
+                "next run; importing wispsim sets them so that freed blocks up to 32 MB stay in the process "
+                "(`wispsim/allocator.py`). The beam's Fig. 1, alternated in one process (CPU time, best of N): "
+                f"{a['glibc_default_ms']:.2f} ms with glibc's defaults, {a['wispsim_ms']:.2f} ms with wispsim's "
+                f"({100 * (1 - a['wispsim_ms'] / a['glibc_default_ms']):.0f} % less)."]
     return out
 
 
