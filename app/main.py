@@ -13,6 +13,7 @@ import io
 import logging
 import pathlib
 import sys
+import time
 import urllib.parse
 
 import panel as pn
@@ -30,7 +31,7 @@ from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
 import limits_view  # noqa: E402
 import sweep_view  # noqa: E402
-from state import LABELS, UI_BY_NAME, AppState  # noqa: E402
+from state import LABELS, UI_BY_NAME, AppState, runs_in_flight  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
@@ -52,6 +53,7 @@ CSS = (ASSETS / "wispsim.css").read_text(encoding="utf-8")
 STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static/
 PLAYER_FRAMES = 240
 BELOW_THE_FOLD_GAP_MS = 30
+BELOW_THE_FOLD_MAX_WAIT_S = 1.0  # how long one such part waits for other sessions' runs
 
 PRESET_LABELS = {
     "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
@@ -324,17 +326,20 @@ def _in_turns(steps, below_the_fold=()):
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
     the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser has
-    drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart so that other sessions' updates
-    go first: the browser pulls and draws a smaller page first. All at once where there is no
-    server session (a test building the app). With every part after onload, a page opened ~1.5x
-    slower (measured as in benchmarks/bench_dashboard.py)."""
+    drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart and each after the runs of the
+    server's sessions under way (waiting BELOW_THE_FOLD_MAX_WAIT_S at most), so that other
+    sessions' updates go first: the browser pulls and draws a smaller page first. All at once
+    where there is no server session (a test building the app). With every part after onload, a
+    page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py); with the parts
+    before the runs, 20 sessions changing ω₁ at once while the last pages were still building
+    waited up to 1.4 s for them (benchmarks/load_test.py)."""
     doc = pn.state.curdoc
     if doc is None or doc.session_context is None:
         for step in [*steps, *below_the_fold]:
             step()
         return
     pending = list(steps)
-    later = {"on": False}
+    later = {"on": False, "since": 0.0}
 
     def schedule():
         if later["on"]:
@@ -343,15 +348,19 @@ def _in_turns(steps, below_the_fold=()):
             doc.add_next_tick_callback(next_step)
 
     def next_step():
+        if later["on"] and runs_in_flight() and time.monotonic() - later["since"] < BELOW_THE_FOLD_MAX_WAIT_S:
+            schedule()
+            return
         with set_curdoc(doc):
             pending.pop(0)()
+        later["since"] = time.monotonic()
         if pending:
             schedule()
 
     def drawn():
         idle = not pending
         pending.extend(below_the_fold)
-        later["on"] = True
+        later.update(on=True, since=time.monotonic())
         if idle and pending:
             schedule()
 

@@ -10,8 +10,8 @@ in ``UI_FIELDS`` below. A field the user did not touch keeps the exact value of 
 
 Runs: ``request_run()`` schedules ``run()`` on the event loop (``param``'s async executor, which
 Panel points at the server's loop). ``run()`` validates synchronously, then advances the solver
-in a worker thread (``asyncio.to_thread``) window by window; a generation counter drops the
-windows and results of runs that a newer request has superseded.
+in a worker thread (``asyncio.to_thread``) until a window is due in the views; a generation
+counter drops the windows and results of runs that a newer request has superseded.
 """
 
 from __future__ import annotations
@@ -234,6 +234,15 @@ class _RunBuffer:
         return out
 
 
+_runs_in_flight = 0  # this process's runs (all sessions) being computed or published
+
+
+def runs_in_flight() -> int:
+    """How many of the server process's runs are under way: parts of a page that can wait give
+    them the event loop first (main.py)."""
+    return _runs_in_flight
+
+
 _nonlinear_pool: ProcessPoolExecutor | None = None
 
 
@@ -439,6 +448,14 @@ class AppState(param.Parameterized):
 
     async def run(self):
         """Validate, then stream the solver's windows from a worker thread; drop superseded runs."""
+        global _runs_in_flight
+        _runs_in_flight += 1
+        try:
+            await self._run()
+        finally:
+            _runs_in_flight -= 1
+
+    async def _run(self):
         with self.publish():
             begun = self._begin()
         if begun is None:
@@ -447,18 +464,16 @@ class AppState(param.Parameterized):
         run = _RunBuffer()
         try:
             while True:
-                item = await asyncio.to_thread(next, it, None)
+                ended = await asyncio.to_thread(self._advance, gen, it, run)
                 if gen != self.generation:  # superseded by a newer request: drop it
                     it.close()
                     return
-                if item is None:
+                if ended:
                     break
-                run.add(*item)
-                if run.due() and run.progress < 1.0:
-                    with self.publish():
-                        self.chunk = (gen, run.take(), run.progress)
-                        self.progress = run.progress
-                    await asyncio.sleep(0)  # let the loop flush this window to the browser
+                with self.publish():
+                    self.chunk = (gen, run.take(), run.progress)
+                    self.progress = run.progress
+                await asyncio.sleep(0)  # let the loop flush this window to the browser
             with self.publish():
                 self._finish(gen, scn, run)
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
@@ -466,6 +481,17 @@ class AppState(param.Parameterized):
                 self._fail(gen, exc)
             return
         await self.update_beam()  # after the chain's numbers are out: the overlay never delays them
+
+    def _advance(self, gen, it, run) -> bool:
+        """In a worker thread: the solver's windows into ``run`` until a push to the views is due or
+        a newer request supersedes the run; True once the run has ended. One hop to the event loop
+        per push, not per window: with 20 sessions asking at once, each window waited its turn on
+        the loop behind the others (benchmarks/load_test.py)."""
+        for item in it:
+            run.add(*item)
+            if gen != self.generation or (run.due() and run.progress < 1.0):
+                return False
+        return True
 
     def _begin(self):
         requested = getattr(self, "_requested_at", None) or time.perf_counter()
