@@ -64,6 +64,20 @@ class ScenarioInputs:
         every = np.arange(nu)
         return every[(every % 2 == 0) & x | (every % 2 == 1) & y]
 
+    def input_timescale(self) -> float:
+        """Shortest time over which omega(t) or l(t) change shape (a spin-up's rise time, a table's
+        spacing, a smooth profile's duration or the paper profile's T_max): Magnus-4 errors from the
+        inputs' drift scale as (step / that)^4."""
+        spin, plan = self.spin, self.deployment
+        scales = [np.inf]
+        if spin.kind == "spinup":
+            scales.append(spin.rise_time)
+        elif spin.kind == "table":
+            scales.append(np.diff(spin.table_t).min())
+        if plan.operation != "fixed":
+            scales.append(plan.t_end if plan.profile == "smooth" else plan.t_max)
+        return float(min(scales))
+
     @property
     def steady_from(self) -> float:
         """Time after which every input is constant (omega, l held; omega_dot = l_dot = l_ddot = 0):

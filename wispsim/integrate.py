@@ -59,6 +59,16 @@ def distinct_runs(*columns) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(new), np.cumsum(new) - 1
 
 
+def settled_runs(h: np.ndarray, steady: int) -> tuple[np.ndarray, np.ndarray]:
+    """``distinct_runs`` of steps whose coefficients are known to be constant from step ``steady``
+    on (every input settled: ``ScenarioInputs.steady_from``), where identical steps are those of the
+    same length; the steps before are each their own."""
+    if steady >= len(h):
+        return np.arange(len(h)), np.arange(len(h))
+    first, run = distinct_runs(h[steady:])
+    return np.concatenate([np.arange(steady), steady + first]), np.concatenate([np.arange(steady), steady + run])
+
+
 _SINGLE_THREAD_MULADDS = 1 << 18
 
 

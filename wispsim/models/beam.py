@@ -15,8 +15,8 @@ from scipy.integrate import solve_ivp
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, distinct_runs, magnus_exponents,
-                         output_windows, small_matmul, step_nodes)
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, magnus_exponents, output_windows,
+                         settled_runs, small_matmul, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -52,7 +52,7 @@ class Prepared:
         self.breaks = inputs.breakpoints
         at_1m = modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.ones(1))
         self.omega_hat, self.omega_first = float(at_1m.max()), float(at_1m.min())
-        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE)
+        self.max_step = min(FAST_MAX_STEP_S, self.base.input_timescale() / STEPS_PER_TIMESCALE)
         self.max_phase = MAX_PHASE_PER_STEP_RAD
         self.phi_samples, self.dphi_samples = _samples(self.nu)
         self.active = inputs.moving_coordinates(self.nu)
@@ -63,24 +63,12 @@ class Prepared:
         self.terms = terms[self.used].reshape(len(self.used), terms.shape[1] * terms.shape[2])
         self.terms_by_row = terms[self.used].transpose(0, 2, 1).reshape(len(self.used) * terms.shape[2], terms.shape[1])
 
-    def input_timescale(self) -> float:
-        """Shortest time over which omega(t) or l(t) change shape (as the chain's)."""
-        spin, plan = self.base.spin, self.plan
-        scales = [np.inf]
-        if spin.kind == "spinup":
-            scales.append(spin.rise_time)
-        elif spin.kind == "table":
-            scales.append(np.diff(spin.table_t).min())
-        if plan.operation != "fixed":
-            scales.append(plan.t_end if plan.profile == "smooth" else plan.t_max)
-        return float(min(scales))
-
     def coefficient_timescale(self, t) -> np.ndarray:
         """Time over which Eq. B5's coefficients change shape at t: the inputs' timescale, and
         l / |l_dot| (they depend on 1 / l, e.g. Omega ~ 1 / l^2)."""
         length, l_dot, _ = self.base.length(t)
         with np.errstate(divide="ignore"):
-            return np.minimum(self.input_timescale(), length / np.abs(l_dot))
+            return np.minimum(self.base.input_timescale(), length / np.abs(l_dot))
 
     def time_functions(self, t):
         """omega, omega_dot (N, 3), l, l_dot, l_ddot (N,) at times t."""
@@ -173,7 +161,7 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
     h = np.diff(nodes)
-    starts, run = _distinct_steps(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
+    starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
 
     def exponents(position):
         k = np.floor(position).astype(int)
@@ -189,16 +177,6 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
         q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
         yield progress, outputs(prep, times, q, qd, "fast")
-
-
-def _distinct_steps(h, steady: int):
-    """(first step of each run of identical steps, run of every step): the steps from ``steady`` on
-    lie where every input is constant (``ScenarioInputs.steady_from``), so theirs are identical
-    when their lengths are; the steps before are each their own."""
-    if steady >= len(h):
-        return np.arange(len(h)), np.arange(len(h))
-    first, run = distinct_runs(h[steady:])
-    return np.concatenate([np.arange(steady), steady + first]), np.concatenate([np.arange(steady), steady + run])
 
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:

@@ -8,7 +8,7 @@ import numpy as np
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         distinct_runs, integrate_reference, magnus_exponents, output_windows, step_nodes)
+                         integrate_reference, magnus_exponents, output_windows, settled_runs, step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -39,19 +39,8 @@ class Prepared(ChainStages):
         self.moving = self.tb.restricted(self.coords)
         self.moving_zeta = self.zeta[self.coords]
         omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
-        self.max_step = min(FAST_MAX_STEP_S, self.input_timescale() / STEPS_PER_TIMESCALE,
+        self.max_step = min(FAST_MAX_STEP_S, self.base.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
-
-    def input_timescale(self) -> float:
-        """Shortest time over which omega(t) or d(t) change shape: Magnus-4 errors scale as (h/that)^4."""
-        scales = [np.inf]
-        if self.spin.kind == "spinup":
-            scales.append(self.spin.rise_time)
-        elif self.spin.kind == "table":
-            scales.append(np.diff(self.spin.table_t).min())
-        if self.plan.operation != "fixed":
-            scales.append(self.plan.t_end if self.plan.profile == "smooth" else self.plan.t_max)
-        return float(min(scales))
 
     def initial_state(self) -> np.ndarray:
         nu = self.tb.nu
@@ -116,8 +105,7 @@ def _step_propagators(prep: Prepared, nodes, stage):
     """The Magnus-4 propagators of the run's distinct steps (``SmoothPropagators``: pieces within a
     stage, between input breakpoints) and the distinct step of every step."""
     h = np.diff(nodes)
-    in1, in2 = prep.inputs(nodes[:-1] + GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + GAUSS[1] * h, stage)
-    starts, run = distinct_runs(stage, h, *in1, *in2)
+    starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
 
     def exponents(position):
         k = np.floor(position).astype(int)
@@ -131,7 +119,7 @@ def _step_propagators(prep: Prepared, nodes, stage):
     t0 = nodes[:-1][starts]
     cut = np.isin(t0, prep.breaks)
     cut[1:] |= stage[starts][1:] != stage[starts][:-1]
-    return SmoothPropagators(exponents, t0, h[starts], cut, np.full(len(starts), prep.input_timescale())), run
+    return SmoothPropagators(exponents, t0, h[starts], cut, np.full(len(starts), prep.base.input_timescale())), run
 
 
 def _all_coordinates(prep: Prepared, v: np.ndarray) -> np.ndarray:
