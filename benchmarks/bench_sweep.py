@@ -82,8 +82,8 @@ def chain_breakdown(reps: int = 20) -> str:
     prep = chain.Prepared(ScenarioInputs(sc))
     nodes, stage, switch_after = chain._step_plan(prep)
     h = np.diff(nodes)
-    in1, in2 = prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage), prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage)
-    starts, run = ig.distinct_runs(stage, h, *in1, *in2)
+    steady = int(np.searchsorted(nodes[:-1], prep.base.steady_from))
+    starts, run = ig.settled_runs(h, steady)
     E = chain._step_propagators(prep, nodes, stage)[0](0, len(starts))[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
@@ -102,9 +102,8 @@ def chain_breakdown(reps: int = 20) -> str:
     parts = [
         ("scenario inputs and preparation (deployment plan, stages, tables from the cache)",
          lambda: chain.Prepared(ScenarioInputs(sc))),
-        ("step plan, inputs at the Gauss points, identical-step detection",
-         lambda: (chain._step_plan(prep), prep.inputs(nodes[:-1] + ig.GAUSS[0] * h, stage),
-                  prep.inputs(nodes[:-1] + ig.GAUSS[1] * h, stage), ig.distinct_runs(stage, h, *in1, *in2))),
+        ("step plan, identical steps after the inputs settle",
+         lambda: (chain._step_plan(prep), ig.settled_runs(h, steady))),
         ("step propagators: A(t) (Eqs. 18-20, 26) and Magnus exponentials at the pieces' nodes, the series between",
          lambda: chain._step_propagators(prep, nodes, stage)[0](0, len(starts))),
         ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),

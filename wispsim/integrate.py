@@ -232,7 +232,7 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
     ``chunk_points`` outputs (one window for None): yields (progress 0..1, times, states there).
 
     ``propagators(lo, hi)`` gives the propagators of the distinct steps lo..hi-1 and ``run`` the
-    distinct step of every step (``distinct_runs``); ``compose(E, i0, i1)`` adds what happens at the
+    distinct step of every step (``settled_runs``); ``compose(E, i0, i1)`` adds what happens at the
     end of steps i0..i1-1 (the chain's switches); ``where(i)`` says more about node i in the message
     of a run that diverges."""
     at = np.searchsorted(nodes, t_out)
