@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import wispsim
-from wispsim.result import Result
+from wispsim.result import Result, link_rotations, peak_link_rotation
 from wispsim.scenario import Scenario, ScenarioError
 
 sw = importlib.import_module("wispsim.sweep")
@@ -129,6 +129,50 @@ def test_link_rotation_is_the_largest_link_angle_link_by_link(order):
                  y_particles=np.asarray(y, order=order), omega=np.zeros((T, 3)), switch_times=np.zeros(0),
                  deployment_duration=0.0, link_length=L, exit_offset=0.0)
     np.testing.assert_allclose(res.link_rotation, link_by_link(x, y, n, L), rtol=1e-15, atol=0)
+
+
+def test_the_peak_link_rotation_from_candidate_times_is_the_peak_of_the_whole_series():
+    """Same float and the first time it occurs, also on ties, 1-ulp near ties, no deflection, a
+    non-finite value and angles near 90 degrees (where the whole series is computed)."""
+    rng = np.random.default_rng(1)
+    for trial in range(600):
+        T, m = int(rng.integers(1, 30)), int(rng.integers(1, 8))
+        L = float(rng.choice([0.5, 5.0]))
+        x, y = (rng.normal(size=(T, m)) * 10.0 ** rng.uniform(-12, 2) for _ in range(2))
+        kind = trial % 6
+        if kind == 1:
+            x[:], y[:] = 0.0, 0.0
+        elif kind == 2:  # the same largest link at several times
+            x[:], y[:] = np.round(x, 1), np.round(y, 1)
+            x[rng.integers(0, T)], y[rng.integers(0, T)] = x[0], y[0]
+        elif kind == 3:
+            x *= 1e6
+        elif kind == 4:
+            x[rng.integers(0, T), rng.integers(0, m)] = rng.choice([np.inf, -np.inf, np.nan])
+        elif kind == 5:
+            y[:] = 0.0
+            x[:] = np.nextafter(1.0, rng.choice([0.0, 2.0], size=x.shape))
+        n = rng.integers(1, m + 1, size=T)
+        for i, k in enumerate(n):
+            x[i, k:] = y[i, k:] = np.nan
+        with np.errstate(invalid="ignore"):
+            series = link_rotations(x, y, n, L)
+            got = peak_link_rotation(x, y, n, L)
+        i = int(np.argmax(series))
+        assert got[1] == i and (got[0] == series[i] or np.isnan(got[0]) and np.isnan(series[i])), (trial, got, i)
+    # two one-link times whose x^2 + y^2 order is the opposite of their angles' order: the peak is at t1
+    x, y = np.array([[0.37707950078850067], [0.9701907573385761]]), np.array([[1.110376186609393], [0.6586760357557597]])
+    series = link_rotations(x, y, [1, 1], 1.0)
+    assert x[0, 0] ** 2 + y[0, 0] ** 2 > x[1, 0] ** 2 + y[1, 0] ** 2 and series[0] < series[1]
+    assert peak_link_rotation(x, y, [1, 1], 1.0) == (float(series[1]), 1)
+
+
+def test_a_chain_summary_reads_the_peak_rotation_of_its_series():
+    res = wispsim.simulate(FIG1.with_overrides({"deployment.hold_s": 60.0}))
+    s = res.summary
+    i = int(np.argmax(res.link_rotation))
+    assert s["peak_link_rotation_rad"] == res.link_rotation[i] and s["peak_link_rotation_time_s"] == res.t[i]
+    assert res.link_rotation.max() > 1e-3
 
 
 def test_a_sweep_process_reuses_the_heap_a_scenario_frees():

@@ -19,6 +19,64 @@ CSV_COLUMNS = ("t_s", "length_m", "n_links", "tip_x_m", "tip_y_m", "root_moment_
 LINEAR_VALIDITY_ROTATION_RAD = 0.36
 
 
+def _links(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x_k - x_k+1, y_k - y_k+1) of the links P_k P_k+1 at each time, shape (T, n_max), NaN beyond n
+    and in the last column: differences along the flattened rows (contiguous, faster than on the
+    strided views), the one across a row's end replaced by NaN."""
+    out = []
+    for a in (np.ascontiguousarray(x, float), np.ascontiguousarray(y, float)):
+        flat = a.ravel()
+        d = np.empty_like(flat)
+        np.subtract(flat[:-1], flat[1:], out=d[:-1])
+        d = d.reshape(a.shape)
+        d[:, -1:] = np.nan
+        out.append(d)
+    return out[0], out[1]
+
+
+def link_rotations(x, y, n_links, link_length: float) -> np.ndarray:
+    """Largest link angle to b3 at each time of the particle deflections x, y (T, n_max; NaN beyond n),
+    rad: max over the links P_k P_k+1 (k < n) and P_n P_n+1 (P_n+1 on the axis) of atan(length in x-y / L)."""
+    dx, dy = _links(x, y)
+    inner = np.fmax.reduce(np.hypot(dx, dy), axis=1, initial=0.0)
+    last = np.arange(len(x)), np.asarray(n_links) - 1
+    root = np.hypot(np.asarray(x)[last], np.asarray(y)[last])
+    return np.arctan(np.fmax(inner, root) / link_length)
+
+
+#: Relative margin on the squared link lengths within which a time is a candidate for the peak link
+#: rotation: 1e10 times the error of x^2 + y^2 against hypot (a few ulp).
+PEAK_CANDIDATE_MARGIN = 1e-6
+
+
+def peak_link_rotation(x, y, n_links, link_length: float) -> tuple[float, int]:
+    """(max, first index of it) of ``link_rotations(x, y, n_links, L)``, the same floats, computed at
+    the times that can hold it only: those with a link whose squared length x^2 + y^2 is within
+    PEAK_CANDIDATE_MARGIN of the largest (a sweep needs the peak, not the series; 2.5x faster). The
+    whole series is computed where that selection is not sure to hold every time with the peak
+    value: no deflection at all, a non-finite one, or angles near 90 degrees (atan flat)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n_links = np.asarray(n_links)
+    dx, dy = _links(x, y)
+    last = np.arange(len(x)), n_links - 1
+    rx, ry = x[last], y[last]
+    s = dx * dx
+    s += dy * dy
+    s_root = rx * rx + ry * ry
+    top = max(np.fmax.reduce(s, axis=None, initial=0.0), np.fmax.reduce(s_root, initial=0.0)) if len(x) else 0.0
+    sure = (0.0 < top <= (1e3 * link_length) ** 2 and not np.isnan(s_root).any()
+            and not np.isinf(x).any() and not np.isinf(y).any())
+    if sure:
+        cut = top * (1.0 - PEAK_CANDIDATE_MARGIN) - 1e-300
+        rows = np.union1d(np.flatnonzero(s.ravel() >= cut) // s.shape[1], np.flatnonzero(s_root >= cut))
+        values = link_rotations(x[rows], y[rows], n_links[rows], link_length)
+    else:
+        rows = np.arange(len(x))
+        values = link_rotations(x, y, n_links, link_length)
+    j = int(np.argmax(values))
+    return float(values[j]), int(rows[j])
+
+
 @dataclass
 class Result:
     scenario: Scenario
@@ -60,17 +118,15 @@ class Result:
         for the beam its largest slope atan(|(x', y')|)."""
         if self.slope is not None:
             return self.slope
-        x, y = np.ascontiguousarray(self.x_particles), np.ascontiguousarray(self.y_particles)
-        # Links P_k P_k+1, k < n (NaN beyond), as differences along the flattened rows (contiguous:
-        # 15 % faster than on the (T, n_max - 1) views); the difference across a row's end is dropped.
-        dx, dy = np.empty(x.size), np.empty(y.size)
-        for d, a in ((dx, x.ravel()), (dy, y.ravel())):
-            np.subtract(a[:-1], a[1:], out=d[:-1])
-            d[-1:] = np.nan
-        inner = np.hypot(dx, dy, out=dx).reshape(x.shape)[:, :-1]
-        last = np.arange(len(x)), np.asarray(self.n_links) - 1
-        root = np.hypot(x[last], y[last])  # the link P_n P_n+1, P_n+1 on the axis
-        return np.arctan(np.fmax(np.fmax.reduce(inner, axis=1, initial=0.0), root) / self.link_length)
+        return link_rotations(self.x_particles, self.y_particles, self.n_links, self.link_length)
+
+    def _peak_link_rotation(self) -> tuple[float, int]:
+        """The largest link rotation and the first output index where ``link_rotation`` takes it."""
+        if self.slope is not None or "link_rotation" in self.__dict__:
+            a = self.link_rotation
+            i = int(np.argmax(a))
+            return float(a[i]), i
+        return peak_link_rotation(self.x_particles, self.y_particles, self.n_links, self.link_length)
 
     def shape(self, i: int) -> np.ndarray:
         """Positions (n+2, 3) of P_1..P_{n+2} in b1 b2 b3 at output i; z from the exact link constraint."""
@@ -97,7 +153,8 @@ class Result:
         px, tx = peak(self.tip_x)
         py, ty = peak(self.tip_y)
         pm, tm = peak(self.root_moment)
-        pr, trot = peak(self.link_rotation)
+        pr, i_rot = self._peak_link_rotation()
+        trot = float(self.t[i_rot])
         tip = np.hypot(self.tip_x, self.tip_y)
         ptip, ttip = peak(tip)
         flags = []
