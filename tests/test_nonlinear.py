@@ -376,6 +376,7 @@ def test_result_has_the_linear_models_fields():
     assert np.array_equal(np.isnan(r.y_particles), np.isnan(lin.y_particles[:, :n_max]))
     assert r.omega.shape == (T, 3) and np.array_equal(r.switch_times, lin.switch_times)
     assert r.deployment_duration == lin.deployment_duration and r.link_length == lin.link_length
+    assert r.exit_offset == lin.exit_offset and np.array_equal(r.omega, lin.omega)
     assert np.array_equal(r.tip_y, r.y_particles[:, 0])
     s = r.summary
     assert s["model"] == "nonlinear" and np.isfinite(s["peak_root_moment_Nm"])
@@ -454,6 +455,9 @@ def test_linearised_steady_spin_is_the_linear_equilibrium_and_failures_are_named
     u_lin = np.linalg.solve(Ju, -a0)
     u = Model(sc, linearised=True).steady_state(0.0, n)
     assert np.max(np.abs(u - u_lin)) < 1e-7 * np.max(np.abs(u_lin))
+    raw = _spinup_chain(n, L)[2].to_dict()
+    raw["initial_state"] = "steady_spin"
+    assert not np.any(Model(Scenario.from_dict(raw)).initial_state())  # a spin-up starts from omega = 0
     with pytest.raises(NonlinearError, match="Newton did not converge"):
         Model(sc).steady_state(0.0, n, max_iter=1)
     raw = sc.to_dict()
@@ -489,6 +493,8 @@ def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_freque
     assert len(parts) == 1 and parts[0][0] == 1.0
     assert np.array_equal(parts[0][1].t, whole.t) and np.array_equal(parts[0][1].tip_y, whole.tip_y)
     assert np.array_equal(parts[0][1].root_moment, whole.root_moment)
+    with pytest.raises(ValueError, match="one entry method, 'fast'.*use simulate_nonlinear for its solver options"):
+        wispsim.simulate(sc, method="reference")
     Ju, Jv, _ = ec.linearize(ch, 0.0, ec.Inputs.constant(omega, sc.chain["exit_offset_m"] + L))
     lam = np.linalg.eigvals(np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]]))
     want = np.sort(np.abs(lam.imag[lam.imag > 0]))
@@ -535,6 +541,7 @@ def test_linearised_root_moment_is_the_linearised_eq52():
               np.concatenate([np.zeros(2 * n), rng.normal(size=2 * n) * 0.1 * L * Os]), np.zeros(4 * n)]
     t = np.array([0.2, 0.55, 0.9]) * rise
     r = m.outputs(t, np.full(3, n), states)
+    assert r.method == "linearised"
     scale = np.hypot(r.root_moment_1, r.root_moment_2).max()
     for i, (ti, y) in enumerate(zip(t, states)):
         Ju, Jv, a0 = ec.linearize(ch, ti, inputs)
