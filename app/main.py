@@ -120,6 +120,7 @@ def _set_widget_value(widget, v):
 
 # the sidebar's cards below the preset: (title, fields); NOTE is the damping note's place
 NOTE = "damping_note"
+COLLAPSED = ("advanced",)
 CARDS = {
     "spin": ("Spin of the base B", ("spin_kind", "omega1_deg_s", "omega2_deg_s", "omega3_deg_s", "rise_time_s")),
     "deployment": ("Deployment", ("operation", "initial_length_m", "final_length_m", "profile", "fit_duration",
@@ -287,11 +288,26 @@ class Controls:
         self._on_errors()
 
     def card(self, key):
-        """Sidebar card ``key`` of CARDS, its widgets made now if they were not."""
-        self.make(key)
+        """Sidebar card ``key`` of CARDS, its widgets made now if they were not; those of a card that
+        starts collapsed (Advanced) when it is first opened: its seven inputs were a tenth of a
+        session's build on the server, for a card most users never open."""
         title, fields = CARDS[key]
-        return pn.Card(*[self.damping_note if p == NOTE else self.field(p) for p in fields], title=title,
-                       collapsed=key == "advanced", sizing_mode="stretch_width")
+        collapsed = key in COLLAPSED
+        card = pn.Card(title=title, collapsed=collapsed, sizing_mode="stretch_width")
+
+        def fill():
+            self.make(key)
+            card.objects = [self.damping_note if p == NOTE else self.field(p) for p in fields]
+
+        def on_open(event):
+            if not event.new and not card.objects:
+                fill()
+
+        if collapsed:
+            card.param.watch(on_open, "collapsed")
+        else:
+            fill()
+        return card
 
 
 def _sweep_tab(state: AppState, select_single_run):
@@ -603,7 +619,6 @@ def create_app():
         lambda: controls.make("model"),
         lambda: sidebar.append(controls.card("model")),
         lambda: single.append(_limits_card(state)),
-        lambda: controls.make("advanced"),
         lambda: sidebar.extend([controls.card("advanced"), files_card()]),
     ])
     on_message()

@@ -1,5 +1,11 @@
 """Corrections to Panel 1.9.4 (the version in requirements.lock) for a server many sessions share.
 
+* Bokeh's error diagnostics are off: with them, every property callback a model gets checked its
+  signature with ``inspect.signature``, and Panel gives each widget's model about seven, all its
+  own and the same each time: 5-10 % of the server's CPU time to build a session (the median of
+  six session builds, 630-685 ms with them, 600-630 ms without). An undefined attribute's error
+  still names it; only the close-match suggestions go.
+
 * A session counts as connected from the moment its browser pulls the document. Panel drops the
   model changes made under ``hold`` while a session is not yet connected, since the document "is
   serialized in full once the session connects" (panel.io.document), but it marks the session
@@ -34,6 +40,7 @@ import os
 import panel.io.document as panel_document
 
 from bokeh.server.session import ServerSession, _needs_document_lock
+from bokeh.settings import settings
 from panel.io.state import state
 from panel.reactive import Reactive
 from param.parameters import Filename
@@ -91,6 +98,8 @@ def _queued_writes_always_sent():
     dispatch_msgs.wispsim_checks_queue = True
     panel_document._dispatch_msgs = dispatch_msgs
 
+
+settings.perform_error_diagnostics.set_value(False)
 
 if not getattr(Reactive, "_wispsim_patched", False):
     _connect_at_pull()

@@ -55,6 +55,26 @@ def test_a_field_error_appears_under_its_widget_and_goes_away():
     assert not pane.visible and pane.object == ""
 
 
+def test_the_collapsed_advanced_card_makes_its_widgets_when_first_opened():
+    main = load_main()
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    card = controls.card("advanced")
+    assert card.collapsed and card.objects == [] and "EI_Nm2" not in controls.widgets
+    state.youngs_modulus_GPa = 150.0  # changed while closed: the widget made later shows it
+    card.collapsed = False
+    fields = main.CARDS["advanced"][1]
+    assert card.objects == [controls.field(p) for p in fields]
+    assert controls.widgets["youngs_modulus_GPa"].value == 150.0
+    controls.widgets["tube_wall_m"].value = 0.003  # bound to the state like every other widget
+    assert state.tube_wall_m == 0.003
+    card.collapsed = True
+    card.collapsed = False
+    assert card.objects == [controls.field(p) for p in fields]  # made once
+
+
 def _text(html_text: str) -> str:
     import re
     return re.sub(r"<[^>]+>", "", html_text)
