@@ -146,16 +146,19 @@ def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is
     cut = np.zeros(n, bool)
     cut[MIN_PIECE_STEPS] = True  # a piece of the least length, then 10 steps exponentiated one by one
     props = SmoothPropagators(exponents, np.arange(n, dtype=float), np.ones(n), cut, np.full(n, 1e4))
-    assert len(asked) == PIECE_NODES + 2
+    # the piece's nodes and checks, and the 10 steps after it, all asked for while building
+    assert len(asked) == PIECE_NODES + 2 + 10 and sorted(asked)[-10:] == list(range(MIN_PIECE_STEPS, n))
     exact = exponentials(exponents(np.arange(n)))
+    asked.clear()
     for lo, hi in ((3, MIN_PIECE_STEPS - 2), (MIN_PIECE_STEPS + 2, n), (0, n)):
         E = props(lo, hi)
         assert E.shape == (hi - lo, 3, 3) and np.abs(E - exact[lo:hi]).max() < 1e-11
+    assert asked == []
 
 
 def test_an_empty_run_has_no_pieces():
     props = _propagators(_oscillator(lambda t: 1.0 + 0 * t, lambda t: 0 * t)[0], 0)
-    assert props.exact == [] and len(props.starts) == 0
+    assert len(props.direct) == 0 and len(props.starts) == 0 and props(0, 0).shape[0] == 0
 
 
 @pytest.mark.parametrize("preset, model", [("fig1", "continuum"), ("fig4", "linear")])

@@ -78,26 +78,29 @@ class SmoothPropagators:
     """The propagators of steps 0..N-1 (start times t0, lengths h, the coefficients' timescale in
     s, per step), where ``exponents(position)`` gives the Magnus exponents of steps at (fractional)
     step positions: j + f is the step of length h_j that starts f h_j after step j. Building it
-    computes and checks every piece's nodes; calling it gives the propagators of a range of steps."""
+    computes and checks every piece's nodes and exponentiates the steps of the short pieces (in one
+    call: its fixed cost is that of ~60 matrices); calling it gives the propagators of a range of
+    steps."""
 
     def __init__(self, exponents, t0: np.ndarray, h: np.ndarray, cut: np.ndarray, timescale: np.ndarray):
-        self.exponents = exponents
         N = len(h)
         starts = smooth_pieces(t0, h, cut, timescale)
         a, b = starts, np.append(starts[1:], N)[: len(starts)]
-        exact, kept = [], []
+        direct, direct_E, kept = [], [], []
         self.shape = None  # of one propagator
         while len(a):
             short = b - a < MIN_PIECE_STEPS
-            exact += list(zip(a[short], b[short]))
+            steps = np.concatenate([np.arange(i, j) for i, j in zip(a[short], b[short])] or [np.zeros(0, int)])
             a, b = a[~short], b[~short]
-            if not len(a):
-                break
             span = (b - a - 1)[:, None] / 2.0
             u = np.concatenate([NODES_U, CHECKS_U])
-            E = exponentials(exponents((a[:, None] + span * (u + 1)).ravel()))
+            E = exponentials(exponents(np.concatenate([steps.astype(float), (a[:, None] + span * (u + 1)).ravel()])))
             self.shape = E.shape[1:]
-            E = E.reshape(len(a), NODE_COST, -1)
+            direct.append(steps)
+            direct_E.append(E[: len(steps)])
+            if not len(a):
+                break
+            E = E[len(steps) :].reshape(len(a), NODE_COST, -1)
             at_nodes, at_checks = E[:, :PIECE_NODES], E[:, PIECE_NODES:]
             size = np.abs(at_nodes).max(axis=1)
             size += 1e-12 * size.max(axis=1, keepdims=True)
@@ -106,25 +109,21 @@ class SmoothPropagators:
             kept += [(a[p], b[p], COEFFICIENTS_FROM_NODES @ at_nodes[p]) for p in np.flatnonzero(ok)]
             mid = (a[~ok] + b[~ok]) // 2
             a, b = np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
-        self.exact = exact
+        order = np.argsort(np.concatenate(direct or [np.zeros(0, int)]), kind="stable")
+        self.direct = np.concatenate(direct or [np.zeros(0, int)])[order]  # steps exponentiated one by one
+        self.direct_E = np.concatenate(direct_E)[order] if direct_E else np.zeros((0,) + (self.shape or (0, 0)))
         self.starts = np.array([k[0] for k in kept], int)
         self.ends = np.array([k[1] for k in kept], int)
         self.coef = np.stack([k[2] for k in kept]) if kept else np.zeros((0, PIECE_NODES, 0))
 
     def __call__(self, lo: int, hi: int) -> np.ndarray:
-        """The propagators of steps lo..hi-1: exponentiated on the step-by-step pieces, from the series
-        elsewhere."""
-        steps = [np.arange(max(a, lo), min(b, hi)) for a, b in self.exact if a < hi and b > lo]
-        direct = np.concatenate(steps) if steps else np.zeros(0, int)
-        out = None
-        if len(direct):
-            E = exponentials(self.exponents(direct.astype(float)))
-            out = np.empty((hi - lo,) + E.shape[1:])
-            out[direct - lo] = E
+        """The propagators of steps lo..hi-1: the exponentiated ones on the step-by-step pieces, from
+        the series elsewhere."""
+        out = np.empty((hi - lo,) + (self.shape or (0, 0)))
+        i, j = np.searchsorted(self.direct, [lo, hi])
+        out[self.direct[i:j] - lo] = self.direct_E[i:j]
         p = np.flatnonzero((self.starts < hi) & (self.ends > lo))
         if len(p):
-            if out is None:
-                out = np.empty((hi - lo,) + self.shape)
             a, b = self.starts[p], self.ends[p]
             first, last = np.maximum(a, lo), np.minimum(b, hi)
             edges = np.concatenate([[0], np.cumsum(last - first)])
