@@ -30,8 +30,8 @@ from dataclasses import dataclass, field as dc_field
 from typing import Any, Callable
 
 from .scenario import Scenario, ScenarioError
-from .sweep.run import sweep
-from .sweep.spec import METRIC_COLUMNS, NUMERIC_KINDS, build_scenario, field_kind, known_fields
+from .sweep.run import sweep_records
+from .sweep.spec import METRIC_COLUMNS, NUMERIC_KINDS, build_scenario, field_kind, known_fields, load_spec
 
 NUMERIC_KEYS = METRIC_COLUMNS + ("deployment_duration_s",)
 BOOLEAN_KEYS = ("linear_valid",)
@@ -148,12 +148,8 @@ def _jsonable(x):
 
 
 def _plain(x):
-    """A table cell as a JSON-able Python value (NaN and NA: None)."""
-    import pandas as pd
-
-    if x is None or x is pd.NA or (isinstance(x, float) and math.isnan(x)):
-        return None
-    return x.item() if hasattr(x, "item") else x
+    """A row record's value, JSON-able (NaN: None)."""
+    return None if isinstance(x, float) and math.isnan(x) else x
 
 
 def _check_field(name: Any, between: Any) -> tuple[str, float, float]:
@@ -222,10 +218,10 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
             new = [v for v in dict.fromkeys(values) if v not in seen]
             if not new:
                 return
-            df = sweep({"base": base, "axes": [{"field": field, "values": new}]},
-                       scheduler=client, workers=None if client is not None else 0, cap=len(new))
-            for v, rec in zip(new, df.to_dict("records")):
-                seen[v] = {k: _plain(x) for k, x in rec.items()}
+            spec = load_spec({"base": base, "axes": [{"field": field, "values": new}]}, cap=len(new))
+            records, _ = sweep_records(spec, scheduler=client, workers=None if client is not None else 0)
+            for v, rec in zip(new, records):
+                seen[v] = {k: _plain(rec.get(k)) for k in spec.columns}
             if progress is not None:
                 progress(len(seen), planned)
 

@@ -200,8 +200,18 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
     ``df.attrs``: spec_hash, rows_total, rows_resumed, rows_run, rows_not_run (chunks whose Dask task
     failed or that were stopped; they are not written, so a resume runs them).
     """
-
     spec = load_spec(spec, cap=cap)
+    records, attrs = sweep_records(spec, scheduler, workers, out, resume, progress, chunk_size, on_chunk)
+    df = frame(spec, records)
+    df.attrs.update(attrs)
+    return df
+
+
+def sweep_records(spec: SweepSpec, scheduler=None, workers: int | None = None, out=None, resume: bool = False,
+                  progress: Callable[[int, int], Any] | None = None, chunk_size: int | None = None,
+                  on_chunk: Callable[[list[dict]], Any] | None = None) -> tuple[list[dict], dict]:
+    """``sweep`` without the DataFrame (for callers that read a few rows, as ``limit`` does):
+    (the row records sorted by row, the attrs ``sweep`` puts on its DataFrame)."""
     if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
         raise ValueError(f"chunk_size: value {chunk_size!r} must be an integer >= 1")
     sink, done = (None, {}) if out is None else open_sink(out, spec, resume)
@@ -223,7 +233,7 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
                     not_run += len(rows)
                     warnings.warn(f"sweep: a chunk of {len(rows)} scenarios failed as a task and was not "
                                   f"written ({_error_text(result)}); rerun with resume to retry it",
-                                  RuntimeWarning, stacklevel=2)
+                                  RuntimeWarning, stacklevel=3)
                     for r in rows:
                         records[r] = {"row": r, **{c: None for c in METRIC_COLUMNS}, "linear_valid": None,
                                       "deployment_duration_s": None, "status": "error",
@@ -241,8 +251,7 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
                     break
         finally:
             runs.close()
-    df = frame(spec, list(records.values()))
-    df.attrs.update(spec_hash=spec.hash, rows_total=total, rows_resumed=len(done),
-                    rows_run=len(records) - len(done) - not_run, rows_not_run=total - len(records) + not_run)
-    return df
+    attrs = dict(spec_hash=spec.hash, rows_total=total, rows_resumed=len(done),
+                 rows_run=len(records) - len(done) - not_run, rows_not_run=total - len(records) + not_run)
+    return sorted(records.values(), key=lambda r: r["row"]), attrs
 
