@@ -29,7 +29,8 @@ def safe(scenario, margin):
     return s["root_moment_ratio"] <= margin and bool(s["linear_valid"])
 
 
-def test_both_limits_hold_either_side_and_a_click_loads_the_limiting_scenario():
+def test_both_limits_hold_either_side_and_a_click_loads_the_limiting_scenario(monkeypatch):
+    monkeypatch.setattr(limits_view, "POLL_S", 0.002)  # polls while it runs, however fast the runs are
     loaded = []
     view = limits_view.limits_panel(short_fig1, loaded.append)
     seen = []

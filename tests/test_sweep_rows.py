@@ -186,3 +186,26 @@ def test_a_sweep_process_reuses_the_heap_a_scenario_frees():
     sw.run_chunk(spec.base, items)
     faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / len(items)
     assert faults < 100  # ~500 per scenario when glibc returns the freed heap top to the kernel each time
+
+
+def test_the_table_is_the_records_converted_column_by_column_by_pandas():
+    import pandas as pd
+
+    from wispsim.sweep.spec import column_types
+    from wispsim.sweep.table import frame
+
+    spec = sw.parse_spec({"base": "fig1", "set": {"deployment.hold_s": 30.0},
+                          "axes": [{"field": "deployment.duration_s", "values": [700.0, 1700.0]},
+                                   {"field": "model", "values": ["linear", "continuum"]},
+                                   {"field": "deployment.paper_offset_s", "values": [None, 10.0]}]})
+    records = sw.run_chunk(spec.base, [(r, spec.overrides(r)) for r in range(spec.n_rows)])
+    for rec in records:
+        rec.update(spec.axis_columns(rec["row"]), spec_hash=spec.hash)
+    assert {r["status"] for r in records} == {"ok", "error"}  # 1700 s is longer than the paper profile
+    types = column_types(spec)
+    for subset in (records[::-1], records[:1], []):
+        plain = pd.DataFrame(sorted(subset, key=lambda r: r["row"]), columns=spec.columns)
+        for c in spec.columns:
+            plain[c] = plain[c].astype({"int": "int64", "float": "float64", "bool": "boolean"}.get(types[c], object))
+        plain.index = pd.Index(plain["row"].to_numpy(), dtype="int64") if subset else pd.RangeIndex(0)
+        pd.testing.assert_frame_equal(frame(spec, subset), plain, check_exact=True)

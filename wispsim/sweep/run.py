@@ -61,6 +61,17 @@ def retain_heap() -> bool:
     return all(mallopt(param, value) == 1 for param, value in SWEEP_MALLOC)
 
 
+def checked_base(base: dict | Scenario) -> dict | Scenario:
+    """The base as a Scenario, validated once (each row then checks only the fields it changes), or
+    the data itself if the validator rejects it (every row then reports the base's errors)."""
+    if isinstance(base, Scenario):
+        return base
+    try:
+        return Scenario.from_dict(base)
+    except ScenarioError:
+        return base
+
+
 def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict]:
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
@@ -69,10 +80,7 @@ def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict
     keeps freed heap for the next scenario (``retain_heap``).
     """
     retain_heap()
-    try:
-        base = Scenario.from_dict(base)  # once: each row then checks only the fields it changes
-    except ScenarioError:
-        pass  # every row reports the base's errors
+    base = checked_base(base)
     out = []
     with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported as an error row
         for row, overrides in items:
@@ -95,8 +103,9 @@ def _chunks(seq: list, size: int) -> list[list]:
 
 def _run_inprocess(spec: SweepSpec, todo: list[int], chunk_size: int | None) -> Iterator[tuple[list, Any]]:
     size = chunk_size or max(1, min(100, math.ceil(len(todo) / 100)))
+    base = checked_base(spec.base)  # once for the whole sweep
     for rows in _chunks(todo, size):
-        yield rows, run_chunk(spec.base, [(r, spec.overrides(r)) for r in rows])
+        yield rows, run_chunk(base, [(r, spec.overrides(r)) for r in rows])
 
 
 #: Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers. That pins glibc's mmap threshold,
