@@ -17,6 +17,7 @@ What is checked, and against what:
 from __future__ import annotations
 
 import math
+import time
 from fractions import Fraction
 
 import numpy as np
@@ -26,8 +27,8 @@ import wispsim
 from wispsim.deployment import plan
 from wispsim.inputs import ScenarioInputs
 from wispsim.models import chain as linear_chain
-from wispsim.models.nonlinear import (Model, NonlinearError, Stage, _g_and_p, modal_eigensystem, simulate_nonlinear,
-                                      switch_state)
+from wispsim.models.nonlinear import (Model, NonlinearError, Stage, _g_and_p, _phi123, _quantise, modal_eigensystem,
+                                      simulate_nonlinear, switch_state)
 from wispsim.scenario import Scenario
 
 try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
@@ -550,3 +551,62 @@ def test_linearised_root_moment_is_the_linearised_eq52():
         want = np.array([M1[0], M2[0]])
         got = np.array([r.root_moment_1[i], r.root_moment_2[i]])
         assert np.max(np.abs(got - want)) < 1e-7 * scale, i  # measured 2e-10
+
+
+def test_exponential_weights_are_the_phi_functions():
+    """phi_1..phi_3 of the exponential integrator against their integral definition
+    phi_k(z) = int_0^1 e^((1-s) z) s^(k-1)/(k-1)! ds (Gauss-Legendre, 200 nodes), phi_0 = e^z: in the
+    Taylor range (|z| < 0.1), just above it, and for the stiff, oscillatory modes (|z| up to 60)."""
+    z = np.array([0.0, 0.05, 0.07j, -0.06 + 0.05j, 0.1, 0.3, 1.05j, -0.8 + 0.6j, -5.0, -0.5 + 40j, 60j])
+    x, w = np.polynomial.legendre.leggauss(200)
+    s, w = 0.5 * (x + 1), 0.5 * w
+    kernel = np.exp(np.outer(z, 1 - s))
+    want = [np.exp(z)] + [kernel @ (w * s ** (k - 1)) / math.factorial(k - 1) for k in (1, 2, 3)]
+    for got, ref in zip(_phi123(z), want):
+        assert np.allclose(got, ref, rtol=1e-11, atol=0)
+
+
+def test_step_sizes_come_from_the_quarter_octave_ladder():
+    """_quantise(h) is the largest h_max 2^(-k/4) <= h, k >= 0: each rung maps to itself, a step
+    between two rungs to the lower one, a step above h_max to h_max."""
+    h_max = 10.0
+    for k in range(13):
+        rung = h_max * 2.0 ** (-k / 4)
+        assert _quantise(rung, h_max) == rung
+        assert _quantise(rung * 1.01, h_max) == (rung if k else h_max)
+        assert _quantise(rung * 0.99, h_max) == h_max * 2.0 ** (-(k + 1) / 4)
+    assert _quantise(3 * h_max, h_max) == h_max
+
+
+def test_simulate_nonlinear_passes_its_options_and_reports_them(monkeypatch):
+    """simulate_nonlinear takes a scenario dict as well, passes tol, h_max, rtol and method on (a looser
+    tolerance takes fewer evaluations, h_max bounds the step, solve_ivp's steps are not counted) and
+    reports them: every right-hand side it evaluated (counted here), five per step of the
+    exponential integrator, accepted or rejected; compute time within the elapsed time."""
+    calls = []
+    exact_rhs = Stage.rhs
+    monkeypatch.setattr(Stage, "rhs", lambda self, *a, **k: calls.append(1) or exact_rhs(self, *a, **k))
+    n, L = 1, 6.0
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    Os = ec.chain_frequencies(ch)[0][0]
+    T = 2 * math.pi / Os
+    sc = fixed_scenario(n, L, np.array([0.3, -0.2, 0.25]) * Os, hold=2 * T, dt=T / 8)
+    runs = {}
+    for key, kw in (("loose", dict(tol=1e-3)), ("short", dict(tol=1e-3, h_max=T / 100)), ("tight", dict(tol=1e-5)),
+                    ("dop_loose", dict(method="DOP853", rtol=1e-4)), ("dop_tight", dict(method="DOP853", rtol=1e-9))):
+        calls.clear()
+        start = time.perf_counter()
+        r = simulate_nonlinear(sc.to_dict() if key == "loose" else sc, **kw)
+        elapsed = time.perf_counter() - start
+        assert 0.0 < r.compute_time_s <= elapsed
+        stats = r.solver_stats
+        assert stats["rhs_evaluations"] == len(calls) > 0
+        assert stats["method"] == kw.get("method", "exponential")
+        assert stats["tol"] == (kw["tol"] if "tol" in kw else kw["rtol"])
+        runs[key] = stats
+    for key in ("loose", "short", "tight"):
+        assert runs[key]["rhs_evaluations"] == 5 * (runs[key]["steps"] + runs[key]["rejected_steps"])
+    assert runs["short"]["steps"] >= 200 > runs["loose"]["steps"]  # 2 T in steps of at most T/100
+    assert runs["loose"]["rhs_evaluations"] < runs["tight"]["rhs_evaluations"]
+    assert runs["dop_loose"]["steps"] == runs["dop_tight"]["steps"] == 0
+    assert runs["dop_loose"]["rhs_evaluations"] < runs["dop_tight"]["rhs_evaluations"] / 2
