@@ -6,10 +6,11 @@ Fig. 1 scenarios over deployment duration x spin rate (the grid of benchmarks/be
 core (BLAS pinned to one thread). For each model: the in-process sweep's CPU per row, and the
 same scenarios' model runs alone (``MODELS[model].simulate(ScenarioInputs(scenario))``, built
 beforehand) in the same process, so the difference is the row's own work: its scenario from the
-spec, the summary, the record and the table. The parts are then timed one by one. The sweep is
-also run in a child process where glibc returns the freed heap to the kernel after every scenario
-(``run_chunk`` without ``retain_heap``), to show what that costs in system time and page faults.
-CPU figures are best of ``--reps``; on a shared machine compare within one run.
+spec, the summary, the record and the table. The parts are then timed one by one. The sweep's
+system time and page faults per row show whether the heap a scenario frees goes back to the kernel
+and is faulted in again by the next (~500 faults, 0.5-0.9 ms per Fig. 1 row with the solver of
+an earlier version; none with the current one). CPU figures are best of ``--reps``; on a shared
+machine compare within one run.
 """
 
 from __future__ import annotations
@@ -21,9 +22,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import importlib  # noqa: E402
-import json  # noqa: E402
 import resource  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -105,17 +104,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=100)
     ap.add_argument("--reps", type=int, default=5)
-    ap.add_argument("--child-without-retained-heap", metavar="MODEL", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.child_without_retained_heap:
-        run.retain_heap = lambda: False  # run_chunk looks it up at each call
-        print(json.dumps(sweep_only(args.child_without_retained_heap, args.rows, args.reps)))
-        return
-    res = {}
-    for m in LABELS:
-        child = subprocess.run([sys.executable, __file__, "--rows", str(args.rows), "--reps", str(args.reps),
-                                "--child-without-retained-heap", m], capture_output=True, text=True, check=True)
-        res[m] = {**measure(m, args.rows, args.reps), "unretained": json.loads(child.stdout)}
+    res = {m: measure(m, args.rows, args.reps) for m in LABELS}
     rows = next(iter(res.values()))["rows"]
     lines = [f"{rows} Fig. 1 rows per measurement, CPU ms per row (best of {args.reps}):", "",
              "| what | " + " | ".join(LABELS.values()) + " |", "|---|" + "---|" * len(LABELS)]
@@ -129,9 +119,6 @@ def main() -> None:
     for name in next(iter(res.values()))["parts"]:
         line(f"- {name}", lambda r, name=name: f"{r['parts'][name]:.3f}")
     line("scenarios per CPU-second (sweep)", lambda r: f"{1e3 / r['cpu_ms']:.0f}")
-    line("sweep with the heap returned to the kernel after each scenario",
-         lambda r: f"{r['unretained']['cpu_ms']:.2f} (system {r['unretained']['sys_ms']:.2f}, "
-                   f"{r['unretained']['faults']:.0f} page faults)")
     load = os.getloadavg()[0]
     lines += ["", f"{os.cpu_count()} cores, load average {load:.1f} while measured."]
     print("\n".join(lines))

@@ -3,7 +3,8 @@
 A row's scenario is checked field by field only where it changes the (already valid) base; here
 every outcome, a scenario or the validator's errors, equals validating the whole merged scenario
 with ``Scenario.from_dict``. A chain's link rotation equals its definition evaluated link by link,
-and a sweep process reuses the heap a scenario frees instead of faulting it in again.
+its peak from the times that can hold it equals the peak of the whole series, and the table equals
+the records converted by pandas column by column.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import copy
 import importlib
 import math
-import resource
 
 import numpy as np
 import pytest
@@ -21,7 +21,6 @@ from wispsim.result import Result, link_rotations, peak_link_rotation
 from wispsim.scenario import Scenario, ScenarioError
 
 sw = importlib.import_module("wispsim.sweep")
-sweep_run = importlib.import_module("wispsim.sweep.run")
 DEG = math.pi / 180
 
 
@@ -173,19 +172,6 @@ def test_a_chain_summary_reads_the_peak_rotation_of_its_series():
     i = int(np.argmax(res.link_rotation))
     assert s["peak_link_rotation_rad"] == res.link_rotation[i] and s["peak_link_rotation_time_s"] == res.t[i]
     assert res.link_rotation.max() > 1e-3
-
-
-def test_a_sweep_process_reuses_the_heap_a_scenario_frees():
-    if not sweep_run.retain_heap():
-        pytest.skip("not glibc: mallopt is not available")
-    spec = sw.parse_spec({"base": "fig1", "set": {"deployment.hold_s": 60.0},
-                          "axes": [{"field": "spin.rate_deg_s", "values": [0.5, 1.0, 1.5, 2.0]}]})
-    items = [(r, spec.overrides(r)) for r in range(spec.n_rows)]
-    sw.run_chunk(spec.base, items)  # warm: modal tables, plan cache, heap grown once
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    sw.run_chunk(spec.base, items)
-    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / len(items)
-    assert faults < 100  # ~500 per scenario when glibc returns the freed heap top to the kernel each time
 
 
 def test_the_table_is_the_records_converted_column_by_column_by_pandas():

@@ -6,8 +6,6 @@ installed), so the per-task overhead is paid once per chunk.
 
 from __future__ import annotations
 
-import ctypes
-import functools
 import itertools
 import math
 import os
@@ -41,26 +39,6 @@ def model_summary(scenario):
     return MODELS[scenario.data["model"]].simulate(ScenarioInputs(scenario), "fast").summary
 
 
-#: glibc's mallopt parameters (malloc.h) and the values set for sweeps: large arrays from the heap up
-#: to 32 MiB and the heap's top returned to the kernel only beyond 64 MiB free, the values glibc's
-#: dynamic thresholds reach at most. Left dynamic, the thresholds stay near the largest array
-#: freed so far, so the heap top a scenario frees (~2 MB) is returned after every scenario and
-#: faulted in again by the next: measured ~500 page faults and 0.4-0.8 ms of system time per Fig. 1
-#: scenario, 10 % of a row.
-M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
-SWEEP_MALLOC = ((M_MMAP_THRESHOLD, 32 << 20), (M_TRIM_THRESHOLD, 64 << 20))
-
-
-@functools.cache
-def retain_heap() -> bool:
-    """Set SWEEP_MALLOC in this process (once; glibc only, elsewhere a no-op). True if set."""
-    try:
-        mallopt = ctypes.CDLL(None).mallopt
-    except (OSError, AttributeError, TypeError):  # no C library by that name, or no mallopt in it
-        return False
-    return all(mallopt(param, value) == 1 for param, value in SWEEP_MALLOC)
-
-
 def checked_base(base: dict | Scenario) -> dict | Scenario:
     """The base as a Scenario, validated once (each row then checks only the fields it changes), or
     the data itself if the validator rejects it (every row then reports the base's errors)."""
@@ -76,10 +54,8 @@ def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
     The Dask task and the in-process unit of work (same code, so both give identical floats). A
-    rejected or failing scenario gives a record with status "error"; nothing raises. The process
-    keeps freed heap for the next scenario (``retain_heap``).
+    rejected or failing scenario gives a record with status "error"; nothing raises.
     """
-    retain_heap()
     base = checked_base(base)
     out = []
     with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported as an error row
