@@ -34,7 +34,7 @@ import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState, runs_in_flight  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
-import heap  # noqa: E402,F401 - after the imports: freezes what they made (heap.py)
+import heap  # noqa: E402 - after the imports: freezes what they made (heap.py)
 import panel_patches  # noqa: E402,F401
 import gil  # noqa: E402,F401
 
@@ -121,6 +121,7 @@ def _set_widget_value(widget, v):
 # the sidebar's cards below the preset: (title, fields); NOTE is the damping note's place
 NOTE = "damping_note"
 COLLAPSED = ("advanced",)
+FIELDS_PER_TURN = 5
 CARDS = {
     "spin": ("Spin of the base B", ("spin_kind", "omega1_deg_s", "omega2_deg_s", "omega3_deg_s", "rise_time_s")),
     "deployment": ("Deployment", ("operation", "initial_length_m", "final_length_m", "profile", "fit_duration",
@@ -297,7 +298,7 @@ class Controls:
 
         def fill():
             self.make(key)
-            card.objects = [self.damping_note if p == NOTE else self.field(p) for p in fields]
+            card.objects = self._views(fields)
 
         def on_open(event):
             if not event.new and not card.objects:
@@ -308,6 +309,24 @@ class Controls:
         else:
             fill()
         return card
+
+    def card_steps(self, key, parent):
+        """Steps, one per turn of the server's event loop, that put sidebar card ``key`` in
+        ``parent``, FIELDS_PER_TURN fields at a time: a field's Bokeh models cost the server ~8 ms
+        (CPU), and the Deployment card in one turn held the loop for 70-85 ms."""
+        title, fields = CARDS[key]
+        parts = [fields[i:i + FIELDS_PER_TURN] for i in range(0, len(fields), FIELDS_PER_TURN)]
+        card = pn.Card(title=title, sizing_mode="stretch_width")
+
+        def first():
+            self.make(key)
+            card.objects = self._views(parts[0])
+            parent.append(card)
+
+        return [first, *[lambda part=part: card.extend(self._views(part)) for part in parts[1:]]]
+
+    def _views(self, fields):
+        return [self.damping_note if p == NOTE else self.field(p) for p in fields]
 
 
 def _sweep_tab(state: AppState, select_single_run):
@@ -594,6 +613,7 @@ def create_app():
     _build_on_first_view(tabs, {1: library_tab, 2: lambda: _sweep_tab(state, select_single_run)})
 
     sidebar = pn.Column(controls.top(), sizing_mode="stretch_width", margin=0)
+    main = pn.Column(banner, sizing_mode="stretch_width", margin=0)
     template = OfflineTemplate(
         title="wispsim — boom extrusion & retraction from a spinning spacecraft",
         logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
@@ -603,24 +623,30 @@ def create_app():
         busy_indicator=None,
         # one root per area: Bokeh re-walks every model of the document for each root it adds
         sidebar=[sidebar],
-        main=[pn.Column(banner, tabs, sizing_mode="stretch_width", margin=0)],
+        main=[main],
         header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
 
-    # the page in parts, one per turn of the event loop; each card's widgets in a turn before it
+    def spin_card_and_tabs():  # first: a bokeh.client session finds ω1 and the summary in the pulled page
+        sidebar.append(controls.card("spin"))
+        main.append(tabs)
+
+    # the page in parts, one per turn of the event loop (the template's own part is the largest)
     _in_turns([
-        lambda: sidebar.append(controls.card("spin")),  # first: a bokeh.client session finds ω1 in the pulled page
+        spin_card_and_tabs,
         add_plots,
         add_view3d,
     ], below_the_fold=[
-        lambda: controls.make("deployment"),
-        lambda: sidebar.append(controls.card("deployment")),
+        *controls.card_steps("deployment", sidebar),
         add_compare,
-        lambda: controls.make("model"),
-        lambda: sidebar.append(controls.card("model")),
+        *controls.card_steps("model", sidebar),
         lambda: single.append(_limits_card(state)),
         lambda: sidebar.extend([controls.card("advanced"), files_card()]),
+        heap.page_built,
     ])
+    if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+        heap.session_opened()
+        pn.state.on_session_destroyed(heap.session_closed)
     on_message()
     on_result()
     if not pristine:

@@ -75,6 +75,26 @@ def test_the_collapsed_advanced_card_makes_its_widgets_when_first_opened():
     assert card.objects == [controls.field(p) for p in fields]  # made once
 
 
+def test_a_card_built_in_turns_ends_with_every_field_in_order():
+    main = load_main()
+    import panel as pn
+    from state import AppState
+
+    controls = main.Controls(AppState())
+    for key in ("deployment", "model"):
+        parent = pn.Column()
+        steps = controls.card_steps(key, parent)
+        fields = main.CARDS[key][1]
+        assert len(steps) == -(-len(fields) // main.FIELDS_PER_TURN) > 1
+        steps[0]()
+        (card,) = parent.objects
+        assert len(card.objects) == main.FIELDS_PER_TURN and not card.collapsed
+        for step in steps[1:]:
+            step()
+        assert parent.objects == [card]
+        assert card.objects == [controls.damping_note if p == main.NOTE else controls.field(p) for p in fields]
+
+
 def _text(html_text: str) -> str:
     import re
     return re.sub(r"<[^>]+>", "", html_text)
