@@ -307,3 +307,46 @@ def test_slope_is_the_shapes_largest_slope(name):
     moving = r.slope > 0.01 * r.slope.max()
     assert moving.sum() > 100
     np.testing.assert_allclose(np.arctan(differences[moving]), r.slope[moving], rtol=5e-5)  # measured 1.1e-5
+
+
+def _textbook_modes(m: int, xi: np.ndarray):
+    """The clamped-free modes written from the textbook (roots of cos b cosh b = -1 by brentq),
+    signed so that phi_k(1) = +2: (beta, phi, phi') at xi."""
+    from scipy.optimize import brentq
+
+    beta = np.array([brentq(lambda b: math.cos(b) * math.cosh(b) + 1, (k - 0.5) * math.pi - 0.35,
+                            (k - 0.5) * math.pi + 0.35, xtol=1e-15) for k in range(1, m + 1)])
+    b, x = beta[None, :], xi[:, None]
+    sigma = (np.cosh(beta) + np.cos(beta)) / (np.sinh(beta) + np.sin(beta))
+    sign = (-1.0) ** np.arange(m)
+    phi = sign * (np.cosh(b * x) - np.cos(b * x) - sigma * (np.sinh(b * x) - np.sin(b * x)))
+    d1 = sign * b * (np.sinh(b * x) + np.sin(b * x) - sigma * (np.cosh(b * x) - np.cos(b * x)))
+    return beta, sign, phi, d1
+
+
+def test_elastic_root_moment_is_the_root_curvature_and_the_modal_damping_moment():
+    """The modal-sum root moment (Eq. B10) against the textbook modes: (EJ y''(0), -EI x''(0)) with
+    phi_k''(0) = 2 beta_k^2 (phi_k(1) = 2), plus the moment int s (damping force) ds of the modal
+    damping 2 zeta Omega_k on the material velocity qdot + (l'/l) I1 q, I1 = int phi_k (1 - xi) phi_j'."""
+    from wispsim.beam_modes import elastic_root_moment, matrices
+
+    m, EI, EJ, rho, zeta = 3, 500.0, 800.0, 0.36, 0.04
+    u, w = np.polynomial.legendre.leggauss(200)
+    xi, w = 0.5 * (u + 1), 0.5 * w
+    beta, sign, phi, d1 = _textbook_modes(m, xi)
+    I1 = phi.T @ (w[:, None] * (1 - xi)[:, None] * d1)
+    m1 = (w * xi) @ phi
+    rng = np.random.default_rng(4)
+    length, l_dot = np.array([12.0, 40.0]), np.array([0.05, -0.02])
+    q, qd = rng.normal(size=(2, 2 * m)), rng.normal(size=(2, 2 * m)) * 0.1
+    M1, M2 = elastic_root_moment(matrices(2 * m), length, EI, EJ, rho, zeta, q, qd, l_dot)
+    for i in range(2):
+        want = []
+        for plane, stiff in ((1, EJ), (0, EI)):  # M1 from the y plane, M2 from the x plane
+            Q, Qd = q[i, plane::2], qd[i, plane::2]
+            curvature = (sign * 2 * beta**2 / length[i] ** 2) @ Q
+            velocity = Qd + l_dot[i] / length[i] * I1 @ Q
+            omega = beta**2 * math.sqrt(stiff / (rho * length[i] ** 4))
+            damping = rho * length[i] ** 2 * (m1 * 2 * zeta * omega) @ velocity
+            want.append(stiff * curvature + damping)
+        np.testing.assert_allclose([M1[i], M2[i]], [want[0], -want[1]], rtol=1e-10)
