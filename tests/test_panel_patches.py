@@ -1,4 +1,5 @@
-"""Panel's queued websocket writes all reach the socket (app/panel_patches.py).
+"""Panel's queued websocket writes all reach the socket, and a page's serialization is Bokeh's own
+(app/panel_patches.py).
 
 The interleaving that lost about one ω₁ update in 200-500 in benchmarks/load_test.py, replayed
 step by step on Panel's own write path: a queued message's write completes, and in the same turn
@@ -102,3 +103,30 @@ def test_the_app_applies_the_correction():
             "sys.exit(0 if getattr(d._dispatch_msgs, 'wispsim_checks_queue', False) else 3)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_pages_pull_is_the_message_bokeh_itself_makes(monkeypatch):
+    """The whole dashboard page, serialized as the browser's pull: the same message with Bokeh's
+    own property query (only the ids Bokeh gives the binary buffers differ between any two)."""
+    import re
+
+    from bokeh.core.has_props import HasProps
+    from panel.io.state import set_curdoc
+
+    import test_app_main
+
+    main = test_app_main.load_main()
+    doc = Document()
+    with set_curdoc(doc):
+        main.create_app().server_doc(doc)
+
+    def pull():
+        msg = Protocol().create("PULL-DOC-REPLY", "request", doc)
+        return re.sub(r'"p\d+"', '"id"', msg.content_json), [b.to_bytes() for b in msg.buffers]
+
+    patched = HasProps.query_properties_with_values
+    ours = pull()
+    monkeypatch.setattr(HasProps, "query_properties_with_values", patched.bokeh_original)
+    theirs = pull()
+    assert len(doc.models) > 250 and '"ColumnDataSource"' in ours[0]
+    assert ours == theirs
