@@ -350,3 +350,35 @@ def test_elastic_root_moment_is_the_root_curvature_and_the_modal_damping_moment(
             damping = rho * length[i] ** 2 * (m1 * 2 * zeta * omega) @ velocity
             want.append(stiff * curvature + damping)
         np.testing.assert_allclose([M1[i], M2[i]], [want[0], -want[1]], rtol=1e-10)
+
+
+def test_root_moment_of_a_deforming_beam_in_fast_extrusion():
+    """Eq. B9 without spin, against the acceleration of each material point written directly: the
+    material moves out at l' (xi(t) = (xi0 l0 + l(t) - l0) / l(t)), its lateral position is
+    sum_k phi_k(xi(t)) X_k(t) with the textbook modes, differentiated twice in time (central
+    differences); M2 = rho int (s a1 - x a3) ds, M1 = rho int (y a3 - s a2) ds, a3 = l''. A fast
+    extrusion (l'/l = 0.1 /s) so that every theta term counts."""
+    from wispsim.beam_modes import matrices, root_moment
+
+    m, rho = 3, 0.36
+    u, w = np.polynomial.legendre.leggauss(200)
+    xi, w = 0.5 * (u + 1), 0.5 * w
+    rng = np.random.default_rng(9)
+    q, qd, qdd = rng.normal(size=6), 0.1 * rng.normal(size=6), 0.01 * rng.normal(size=6)
+    l0, l1, l2 = 20.0, 2.0, 0.5  # l, l', l''
+    h = 1e-3
+    lateral = []
+    for t in (-h, 0.0, h):
+        ell = l0 + l1 * t + 0.5 * l2 * t * t
+        X = q + qd * t + 0.5 * qdd * t * t
+        phi = _textbook_modes(m, (xi * l0 + ell - l0) / ell)[2]
+        lateral.append([phi @ X[0::2], phi @ X[1::2]])
+    lateral = np.array(lateral)  # (3 times, x/y, points)
+    a = (lateral[2] - 2 * lateral[1] + lateral[0]) / h**2
+    x, y = lateral[1]
+    M2 = rho * (l0**2 * w @ (xi * a[0]) - l0 * l2 * w @ x)
+    M1 = rho * (l0 * l2 * w @ y - l0**2 * w @ (xi * a[1]))
+    one = np.ones(1)
+    got = root_moment(matrices(2 * m), np.zeros((1, 3)), np.zeros((1, 3)), l0 * one, l1 * one, l2 * one, 0.7, rho,
+                      q[None], qd[None], qdd[None])
+    np.testing.assert_allclose([got[0][0], got[1][0]], [M1, M2], rtol=1e-6)
