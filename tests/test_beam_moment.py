@@ -1,7 +1,8 @@
-"""The continuous beam's root moment (Eq. B9, ``beam_modes.root_moment``) against the inertia loads
-integrated along the beam, with each material point's acceleration differentiated numerically in
-time from its position (tests/truths/beam_inertia_moment.py): every term of Eq. B9 at once, with
-all three spin components and their rates, an extruding boom with l_ddot != 0 and an exit offset."""
+"""The continuous beam's modal equations (Eq. B5, ``beam_modes.system``) and root moment (Eq. B9,
+``beam_modes.root_moment``) against a Galerkin projection and the inertia loads integrated along
+the beam, with each material point's acceleration differentiated numerically in time from its
+position (tests/truths/beam_inertia_moment.py): every term at once, with all three spin components
+and their rates, an extruding boom with l_ddot != 0, an exit offset, EI != EJ and damping."""
 
 import numpy as np
 import pytest
@@ -61,3 +62,41 @@ def test_root_moment_is_the_moment_of_the_inertia_loads_along_the_beam(modes):
     assert np.abs(model_moment(0.0) - rigid).max() < 2e-12 * np.abs(rigid).max()
     linear_model = 0.5 * (model_moment(1.0) - model_moment(-1.0))
     assert np.abs(linear_model - linear).max() < 2e-8 * np.abs(linear).max()
+
+
+@pytest.mark.parametrize("modes, zeta", [(2, 0.0), (4, 0.05), (6, 0.02)])
+def test_the_modal_equations_make_the_generalized_forces_vanish(modes, zeta):
+    """Eq. B5's q'' (``beam_modes.system``), with q and q' drawn at random and every term active,
+    makes the generalized forces of the truth's Galerkin projection zero."""
+    from wispsim.beam_modes import system
+
+    m = modes // 2
+    EI, EJ = 8.0e4, 6.0e4  # N m^2: EI != EJ
+    rng = np.random.default_rng(10 + modes)
+    q0, qd0 = rng.normal(size=modes) * 1e-3, rng.normal(size=modes) * 2e-3
+    ell, l_dot, l_ddot = np.array([length(T0)]), np.array([0.5 + 0.6 * T0]), np.array([0.6])
+    z = np.full(modes, zeta)
+    K, D, f = system(matrices(modes), omega(T0)[None, :], omega_dot(T0)[None, :], ell, l_dot, l_ddot, R, EI, EJ,
+                     RHO, z)
+    beta = truth.cantilever_betas(m)
+
+    def residual(sign):
+        q, qd = sign * q0, sign * qd0
+        qdd = f[0] - K[0] @ q - D[0] @ qd
+
+        def amplitudes(plane):
+            a, b, c = q[plane::2], qd[plane::2], qdd[plane::2]
+            return lambda tau: a + b * (tau - T0) + 0.5 * c * (tau - T0) ** 2
+
+        Fx, Fy = truth.generalized_forces(beta, amplitudes(0), amplitudes(1), length, omega, omega_dot, R, RHO, EI, EJ,
+                                          (z[0::2], z[1::2]), T0)
+        return np.concatenate([Fx, Fy]), np.abs(qdd).max()
+
+    rigid, scale0 = residual(0.0)  # the forcing f alone
+    (plus, scale), (minus, _) = residual(1.0), residual(-1.0)
+    assert scale0 > 1e-3 and scale > 1e-3
+    # the odd part is the equations' part linear in the deflection (the truth's second-order terms
+    # cancel); measured, of the largest q'': 3.6e-13 (forcing alone), 4.7e-13 / 5.0e-12 / 2.9e-12
+    # (linear part, 2 / 4 / 6 modes)
+    assert np.abs(rigid).max() < 2e-12 * scale0, rigid
+    assert np.abs(0.5 * (plus - minus)).max() < 2e-11 * scale, plus - minus
