@@ -352,33 +352,63 @@ def test_elastic_root_moment_is_the_root_curvature_and_the_modal_damping_moment(
         np.testing.assert_allclose([M1[i], M2[i]], [want[0], -want[1]], rtol=1e-10)
 
 
-def test_root_moment_of_a_deforming_beam_in_fast_extrusion():
-    """Eq. B9 without spin, against the acceleration of each material point written directly: the
-    material moves out at l' (xi(t) = (xi0 l0 + l(t) - l0) / l(t)), its lateral position is
-    sum_k phi_k(xi(t)) X_k(t) with the textbook modes, differentiated twice in time (central
-    differences); M2 = rho int (s a1 - x a3) ds, M1 = rho int (y a3 - s a2) ds, a3 = l''. A fast
-    extrusion (l'/l = 0.1 /s) so that every theta term counts."""
+def test_root_moment_of_a_deforming_spinning_beam_in_fast_extrusion():
+    """Eq. B9 against the loads on each material point written directly: the material moves out at l'
+    (xi(t) = (xi0 l0 + l(t) - l0) / l(t)), its lateral position is sum_k phi_k(xi(t)) X_k(t) with the
+    textbook modes, differentiated in time (central differences); the inertial acceleration adds
+    2 w x v + w' x p + w x (w x p) at p = (x, y, r + s); M = rho int (x, y, s) x a ds, linearised in q
+    by a central difference (the moment is quadratic in q). Three spin components, their rates, an
+    exit offset and a fast extrusion (l'/l = 0.1 /s), so that every term counts."""
     from wispsim.beam_modes import matrices, root_moment
 
-    m, rho = 3, 0.36
+    m, rho, r = 3, 0.36, 0.7
     u, w = np.polynomial.legendre.leggauss(200)
     xi, w = 0.5 * (u + 1), 0.5 * w
     rng = np.random.default_rng(9)
     q, qd, qdd = rng.normal(size=6), 0.1 * rng.normal(size=6), 0.01 * rng.normal(size=6)
+    omega, omega_dot = np.array([0.03, -0.02, 0.05]), np.array([0.004, 0.003, -0.006])
     l0, l1, l2 = 20.0, 2.0, 0.5  # l, l', l''
     h = 1e-3
-    lateral = []
-    for t in (-h, 0.0, h):
-        ell = l0 + l1 * t + 0.5 * l2 * t * t
-        X = q + qd * t + 0.5 * qdd * t * t
-        phi = _textbook_modes(m, (xi * l0 + ell - l0) / ell)[2]
-        lateral.append([phi @ X[0::2], phi @ X[1::2]])
-    lateral = np.array(lateral)  # (3 times, x/y, points)
-    a = (lateral[2] - 2 * lateral[1] + lateral[0]) / h**2
-    x, y = lateral[1]
-    M2 = rho * (l0**2 * w @ (xi * a[0]) - l0 * l2 * w @ x)
-    M1 = rho * (l0 * l2 * w @ y - l0**2 * w @ (xi * a[1]))
+
+    def moment(scale):
+        lateral = []
+        for t in (-h, 0.0, h):
+            ell = l0 + l1 * t + 0.5 * l2 * t * t
+            X = scale * (q + qd * t + 0.5 * qdd * t * t)
+            phi = _textbook_modes(m, (xi * l0 + ell - l0) / ell)[2]
+            lateral.append([phi @ X[0::2], phi @ X[1::2]])
+        lateral = np.array(lateral)  # (3 times, x/y, points)
+        ones = np.ones_like(xi)
+        p = np.stack([lateral[1, 0], lateral[1, 1], r + l0 * xi], -1)
+        v = np.stack([*(lateral[2] - lateral[0]) / (2 * h), l1 * ones], -1)
+        a = np.stack([*(lateral[2] - 2 * lateral[1] + lateral[0]) / h**2, l2 * ones], -1)
+        a = a + 2 * np.cross(omega, v) + np.cross(omega_dot, p) + np.cross(omega, np.cross(omega, p))
+        arm = p - np.array([0.0, 0.0, r])
+        return rho * l0 * (w @ np.cross(arm, a))
+
+    want = moment(0.0) + (moment(1e-3) - moment(-1e-3)) / 2e-3
     one = np.ones(1)
-    got = root_moment(matrices(2 * m), np.zeros((1, 3)), np.zeros((1, 3)), l0 * one, l1 * one, l2 * one, 0.7, rho,
+    got = root_moment(matrices(2 * m), omega[None], omega_dot[None], l0 * one, l1 * one, l2 * one, r, rho,
                       q[None], qd[None], qdd[None])
-    np.testing.assert_allclose([got[0][0], got[1][0]], [M1, M2], rtol=1e-6)
+    np.testing.assert_allclose([got[0][0], got[1][0]], want[:2], rtol=1e-6)
+
+
+def test_geometric_stiffness_is_the_axial_load_integrated_from_the_tip():
+    """Eq. B4: the tension N(s) = rho int_s^l [(w1^2 + w2^2)(r + s') - l''] ds' (centrifugal load less the
+    axial acceleration, summed from the free tip, here by quadrature) gives the geometric stiffness
+    c1 S1 + c2 S2 with the textbook modes; an exit offset and an axial acceleration."""
+    from wispsim.beam_modes import axial_load
+
+    m, rho, r, ell, l_ddot = 3, 0.36, 0.8, 30.0, 0.02
+    omega = np.array([[0.04, -0.03, 0.1]])
+    u, w = np.polynomial.legendre.leggauss(200)
+    xi, w = 0.5 * (u + 1), 0.5 * w
+    perp2 = omega[0, 0] ** 2 + omega[0, 1] ** 2
+    load = lambda s: rho * (perp2 * (r + s) - l_ddot)  # noqa: E731  per unit length, along b3
+    N = np.array([(ell - s) * w @ load(s + (ell - s) * xi) for s in ell * xi])
+    _, _, phi, d1 = _textbook_modes(m, xi)
+    # per unit modal mass rho l: (1/(rho l)) int N (dphi/ds)^2 ds = (1/(rho l^2)) int N (dphi/dxi)^2 dxi
+    want = (d1.T @ (w[:, None] * N[:, None] * d1)) / (rho * ell**2)
+    c1, c2 = axial_load(omega, np.array([ell]), np.array([l_ddot]), r)
+    bi = integrals(m)
+    np.testing.assert_allclose(c1[0] * bi.S1 + c2[0] * bi.S2, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
