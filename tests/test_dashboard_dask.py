@@ -73,7 +73,7 @@ def test_the_sweep_runs_on_the_worker_and_says_so(cluster):
 
 
 def test_stop_and_results_as_they_come_through_the_button_handler(cluster):
-    view = view_on(cluster.address, 8, 8)  # 64 cells: 4 chunks of 16, >= ~0.5 s of work on one worker
+    view = view_on(cluster.address, 16, 16)  # 256 cells: 11 chunks of at most 25, ~1 s of work on one worker
     seen = []
     real_refresh = view.refresh
 
@@ -87,8 +87,8 @@ def test_stop_and_results_as_they_come_through_the_button_handler(cluster):
     asyncio.run(view._on_run_click())
     assert not view.running and view.run_button.disabled is False
     done = sum(s == "ok" for s in view.source.data["status"])
-    assert 16 <= done < 64 and "stopped" in view.status.object
-    assert 0 in seen and any(0 < d < 64 for d in seen)  # progress seen before the end
+    assert 16 <= done < 256 and "stopped" in view.status.object
+    assert 0 in seen and any(0 < d < 256 for d in seen)  # progress seen before the end
 
 
 def test_a_scheduler_that_is_down_falls_back_to_in_process():
