@@ -161,7 +161,7 @@ def main() -> None:
         res.setdefault("rows bit for bit equal to one-by-one simulate() (first 8 checked)", {})[m] = \
             str(identical_to_simulate(spec, df, 8))
         one = [spec.scenario(r) for r in range(spec.n_rows)]  # the same scenarios
-        _, cpu1, _ = cpu_timed(lambda: [wispsim.simulate(s) for s in one])
+        _, cpu1, _ = cpu_timed(lambda: [wispsim.simulate(s).summary for s in one])  # each Result dropped once read
         res.setdefault("the same scenarios by simulate() one by one, CPU ms per scenario", {})[m] = \
             f"{cpu1 / len(one) * 1e3:.1f}"
         dash = sw.parse_spec(grid_spec(64, m))

@@ -84,27 +84,16 @@ def _run_inprocess(spec: SweepSpec, todo: list[int], chunk_size: int | None) -> 
         yield rows, run_chunk(base, [(r, spec.overrides(r)) for r in rows])
 
 
-#: Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers. That pins glibc's mmap threshold,
-#: so every large array a simulation allocates is a fresh mmap: measured +50 % CPU per scenario
-#: (page faults, system time). Our LocalCluster leaves the variable unset (glibc's default).
-WORKER_UNSET_ENV = ("MALLOC_TRIM_THRESHOLD_",)
-
-
 def local_cluster(n_workers: int | None = None, **kwargs):
-    """A ``LocalCluster`` for sweeps: N single-threaded worker processes, no dashboard, and without
-    the nanny's MALLOC_TRIM_THRESHOLD_ (see WORKER_UNSET_ENV). Use it as a context manager."""
-    import dask
+    """A ``LocalCluster`` for sweeps: N single-threaded worker processes, no dashboard (the
+    workers import wispsim, which keeps their freed memory for reuse: ``wispsim.allocator``, also
+    under the nanny's MALLOC_TRIM_THRESHOLD_). Use it as a context manager."""
     from distributed import LocalCluster
 
-    saved = {k: os.environ.pop(k) for k in WORKER_UNSET_ENV if k in os.environ}
-    try:
-        with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": None for k in WORKER_UNSET_ENV}):
-            # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port, not 8787
-            opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                        scheduler_kwargs={"dashboard_address": ":0"})
-            return LocalCluster(**{**opts, **kwargs})
-    finally:
-        os.environ.update(saved)
+    # no dashboard; the scheduler's small HTTP server (health, metrics) on a free port, not 8787
+    opts = dict(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": ":0"})
+    return LocalCluster(**{**opts, **kwargs})
 
 
 def _run_dask(spec: SweepSpec, todo: list[int], scheduler, workers: int | None,
