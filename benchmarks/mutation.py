@@ -10,6 +10,8 @@ docs/testing.md.  A module or test file named in setup.cfg that does not exist (
     python benchmarks/mutation.py --resume wispsim/motion.py # go on with that folder's unchecked mutants
     python benchmarks/mutation.py --tests tests/test_x.py -k "not long" wispsim/x.py
                                                              # this run's selection instead of setup.cfg's
+    python benchmarks/mutation.py --resume --mutants 'wispsim.models.nonlinear.x*core__*' wispsim/models/nonlinear.py
+                                                             # only these mutants (fnmatch patterns)
     python benchmarks/mutation.py --report                   # only rewrite the docs from all folders
 """
 
@@ -75,15 +77,19 @@ def folder(root: Path, modules: list[str]) -> Path:
     return root / "+".join(m.replace("wispsim/", "").replace("/", "_").removesuffix(".py") for m in modules)
 
 
-def run(work: Path, children: int) -> float:
+def run(work: Path, children: int, names: list[str]) -> float:
     mutmut = Path(sys.executable).with_name("mutmut")
-    env = dict(os.environ, PYTHONPATH=str(work), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-               MKL_NUM_THREADS="1")
+    # bytecode written: the mutated module (all its mutants in one file, 4 MB for models/nonlinear.py)
+    # is compiled once, not in each mutant's process (about a second per mutant)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=str(work), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     start = time.perf_counter()
-    subprocess.run(["nice", "-n", "10", str(mutmut), "run", "--max-children", str(children)], cwd=work, env=env,
-                   check=False)
+    subprocess.run(["nice", "-n", "19", str(mutmut), "run", "--max-children", str(children), *names], cwd=work,
+                   env=env, check=False)
     seconds = time.perf_counter() - start
-    (work / "mutation-seconds.txt").write_text(f"{seconds:.0f}\n")
+    spent = work / "mutation-seconds.txt"  # a resumed run adds its time
+    before = float(spent.read_text()) if spent.exists() else 0.0
+    spent.write_text(f"{before + seconds:.0f}\n")
     return seconds
 
 
@@ -100,11 +106,17 @@ def collect(work: Path) -> dict[str, dict]:
 
 
 def diff_of(work: Path, name: str) -> str:
-    mutmut = Path(sys.executable).with_name("mutmut")
-    text = subprocess.run([str(mutmut), "show", name], cwd=work, capture_output=True, text=True,
-                          env=dict(os.environ, PYTHONPATH=str(work))).stdout
-    changed = [ln for ln in text.splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
-    return " / ".join(ln.strip() for ln in changed)[:200]
+    """The mutant's changed lines (``mutmut show``, about a second each: kept in the run's folder)."""
+    cache = work / "mutation-diffs.json"
+    known = json.loads(cache.read_text()) if cache.exists() else {}
+    if name not in known:
+        mutmut = Path(sys.executable).with_name("mutmut")
+        text = subprocess.run([str(mutmut), "show", name], cwd=work, capture_output=True, text=True,
+                              env=dict(os.environ, PYTHONPATH=str(work))).stdout
+        changed = [ln for ln in text.splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+        known[name] = " / ".join(ln.strip() for ln in changed)[:200]
+        cache.write_text(json.dumps(known, indent=0))
+    return known[name]
 
 
 def report(root: Path) -> str:
@@ -163,6 +175,8 @@ def main(argv=None):
                     help="a test file or node id for this run, instead of setup.cfg's test files (repeatable)")
     ap.add_argument("-k", dest="keyword", help="this run's -k expression instead of setup.cfg's")
     ap.add_argument("--resume", action="store_true", help="keep the modules' scratch folders and their results")
+    ap.add_argument("--mutants", action="append", default=[],
+                    help="only these mutants (a name or an fnmatch pattern, e.g. 'wispsim.models.nonlinear.x*core__*'; repeatable)")
     ap.add_argument("--report", action="store_true", help="only rewrite docs/testing.md from the scratch folders")
     args = ap.parse_args(argv)
     if not args.report:
@@ -171,7 +185,7 @@ def main(argv=None):
         if not args.resume:
             prepare(work, modules, args.deselect, args.tests, args.keyword)
         print(f"mutating {', '.join(modules)} in {work}", flush=True)
-        run(work, args.max_children)
+        run(work, args.max_children, args.mutants)
     block = report(args.workdir)
     write_doc(block)
     print(block)
