@@ -4,7 +4,7 @@ oscillator and sorted by scaling power inside), the blocked propagation against 
 import numpy as np
 from scipy.linalg import expm
 
-from wispsim.integrate import exponentials, expm_batch, propagate
+from wispsim.integrate import exponentials, expm_batch, propagate, settled_runs
 
 
 def _exponents(rng, count, modes):
@@ -49,3 +49,13 @@ def test_blocked_propagation_is_the_product_of_the_steps():
         states.append(Ei @ states[-1])
     expected = np.array(states)
     assert np.allclose(propagate(E, s0), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_settled_steps_are_grouped_by_length_and_the_others_kept_apart():
+    h = np.array([0.5, 0.5, 0.5, 1.0, 1.0, 1.0, 0.3, 1.0, 1.0])
+    starts, run = settled_runs(h, 3)  # steps 0-2 before the inputs settle: each its own
+    assert starts.tolist() == [0, 1, 2, 3, 6, 7]
+    assert run.tolist() == [0, 1, 2, 3, 3, 3, 4, 5, 5]
+    assert [h[starts[r]] for r in run] == h.tolist()  # every step gets a propagator of its own length
+    everything, each = settled_runs(h, len(h))
+    assert everything.tolist() == each.tolist() == list(range(len(h)))
