@@ -98,6 +98,9 @@ def test_accelerations_match_dense_lagrangian(n):
         got = st.rhs(np.concatenate([u, ud]), w, wd, d, dd, ddd, damping=False)[2 * n:]
         worst = max(worst, np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
         assert st.potential(u) == pytest.approx(float(ec.potential(ch, u[None])[0]), rel=1e-13)
+        r, rd, _, _ = st.positions(u, ud, d, dd)  # the exact kinematics (axial rates from the links)
+        r_ref, rd_ref, _, _ = ec._kinematics(ch, u[None], ud[None], np.array([d]), np.array([dd]))
+        assert np.allclose(r, r_ref[0], rtol=0, atol=1e-14 * L) and np.allclose(rd, rd_ref[0], rtol=0, atol=1e-14 * L * Os)
     assert worst < 6e-15  # measured 1.5e-15 (n = 8): the two formulations agree to round-off
 
 
