@@ -83,7 +83,7 @@ def test_accelerations_match_dense_lagrangian(n):
     """Tridiagonal link-tension accelerations == dense minimal-coordinate Lagrange equations."""
     rng = np.random.default_rng(n)
     L = 1.7
-    st = Stage.build(n, RHO, EI, EJ, L, 0.0)
+    st = Stage.build(n, RHO, EI, EJ, L, 0.05)  # damped, its damping switched off: the truth has none
     ch = ec.ChainParams(n, L, RHO, EI, EJ)
     Os = ch.omega_ref
     worst = 0.0
@@ -102,6 +102,24 @@ def test_accelerations_match_dense_lagrangian(n):
         r_ref, rd_ref, _, _ = ec._kinematics(ch, u[None], ud[None], np.array([d]), np.array([dd]))
         assert np.allclose(r, r_ref[0], rtol=0, atol=1e-14 * L) and np.allclose(rd, rd_ref[0], rtol=0, atol=1e-14 * L * Os)
     assert worst < 6e-15  # measured 1.5e-15 (n = 8): the two formulations agree to round-off
+
+
+def test_a_folded_link_is_refused():
+    """A link at 90 degrees to the b3 axis (or beyond) is no chain: the kinematics and the equations of
+    motion raise a NonlinearError that says so; a short link just short of it is still a chain."""
+    for n, L in ((1, 0.5), (3, 2.0)):
+        st = Stage.build(n, RHO, EI, EJ, L, 0.0)
+        for reach in (1.0, 1.2):
+            u = np.zeros(2 * n)
+            u[n - 1] = reach * L  # the root link P_n P_(n+1) lies along b1
+            with pytest.raises(NonlinearError, match="a link turned 90 degrees to the b3 axis: the chain folded "
+                                                     r"\(far outside the range of any beam model\)"):
+                st.potential(u)
+            with pytest.raises(NonlinearError, match="a link turned 90 degrees"):
+                st.rhs(np.concatenate([u, np.zeros(2 * n)]), np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)
+        u = np.zeros(2 * n)
+        u[n - 1] = 0.9 * L
+        assert np.isfinite(st.potential(u))
 
 
 def test_damping_is_modal_on_every_mode_and_matches_reference():
