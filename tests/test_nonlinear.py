@@ -260,10 +260,13 @@ def test_switch_state_is_exact():
 def test_root_moment_is_eq52_of_the_exact_chain():
     """Eq. 52 exact, (r_k - r b3) x m_k a_k summed, against the truth's (dense Lagrangian
     accelerations, its own kinematics) at strongly deflected, moving states with all three spin
-    components and an exit offset; the third component (about b3) included."""
-    n, L, r = 4, 1.7, 0.45
-    st = Stage.build(n, RHO, EI, EJ, L, 0.0)
+    components and an exit offset; the third component (about b3) included. The stage is damped
+    (zeta = 0.08): the truth's accelerations get the damping's generalised force -C udot through its
+    dense mass matrix M(u) = diag(m) + Jz^T diag(m) Jz."""
+    n, L, r, zeta = 4, 1.7, 0.45, 0.08
+    st = Stage.build(n, RHO, EI, EJ, L, zeta)
     ch = ec.ChainParams(n, L, RHO, EI, EJ, r)
+    C = ec.damping_matrix(ch, zeta)
     Os = ch.omega_ref
     rng = np.random.default_rng(21)
     for _ in range(3):
@@ -272,7 +275,9 @@ def test_root_moment_is_eq52_of_the_exact_chain():
         w, wd = rng.normal(size=3) * Os, rng.normal(size=3) * Os**2
         d, dd, ddd = r + 0.6, 0.2 * L * Os, -0.3 * L * Os**2
         inp = ec.Inputs(lambda t: w, lambda t: wd, lambda t: d, lambda t: dd, lambda t: ddd)
-        udd = ec.accelerations(ch, u, ud, 0.0, inp)
+        Jz = ec._kinematics(ch, u[None], ud[None], np.array([d]), np.array([dd]))[2][0]
+        M = np.diag(np.concatenate([ch.m, ch.m])) + Jz.T @ (ch.m[:, None] * Jz)
+        udd = ec.accelerations(ch, u, ud, 0.0, inp) - np.linalg.solve(M, C @ ud)
         want = ec.root_moment_exact(ch, 0.0, u, ud, udd, inp)[0]
         got = st.root_moment(np.concatenate([u, ud]), w, wd, d, dd, ddd, r)
         assert np.max(np.abs(got - want)) < 1e-12 * np.max(np.abs(want))
