@@ -60,6 +60,8 @@ OPENED_JS = "(dashboard) => { if (window.__wsOpened) return true; " + FIND_BY_CL
 def open_page(browser, url, probe=True, dashboard=True):
     """A new page at ``url``; returns it and navigation -> drawn in seconds (page clock)."""
     page = browser.new_page(viewport={"width": 1366, "height": 768})
+    page.on("pageerror", lambda e: print(f"page error at {url}: {e}", file=sys.stderr))
+    page.on("console", lambda m: m.type == "error" and print(f"console error at {url}: {m.text}", file=sys.stderr))
     if probe:
         install_probe(page)
     page.goto(url)
@@ -358,21 +360,32 @@ def write_docs(report):
               "Sweep tabs are built the first time they are shown; a paper preset as shipped is solved once per "
               "server process and then answered from memory (the solver is deterministic); the plot lines carry "
               "no selection and mute glyph copies (nothing is selected or muted), and the overlay lines (pins, "
-              "the nonlinear check, the continuous beam) are made when first drawn (286 Bokeh models a session "
-              "instead of 410); the page does not load MathJax "
+              "the nonlinear check, the continuous beam) are made when first drawn; the page does not load MathJax "
               "(1.8 MB of script; Panel adds it for any HTML pane, and these never typeset maths). The session "
               "is built in parts, one per turn of the server's event loop, so that other sessions' requests are "
-              "answered in between (Bokeh builds a session's models on the event loop): first only the preset "
-              "and the summary, then the Spin card, the plots and the 3D view, which the browser pulls and "
-              "draws; once Panel's onload reports the page drawn, the Deployment, Model and Advanced cards, the "
-              "compare buttons, the Limits and Files cards follow, 30 ms apart (these are what the page open "
-              "above does not wait for; the Deployment card starts above the fold and appears a moment after "
-              "the first paint). Panel 1.9.4 dropped the changes made between the browser's pull and its "
+              "answered in between (Bokeh builds a session's models on the event loop): first the template with "
+              "the preset, then the Spin card with the tabs and the summary, the plots and the 3D view, which the "
+              "browser pulls and draws; once Panel's onload reports the page drawn, the Deployment and Model "
+              "cards (five fields per turn), the compare buttons, the Limits and Files cards and the collapsed "
+              "Advanced card follow, 30 ms apart and each after the runs of the server's sessions under way "
+              "(waiting 1 s at most); the Advanced card's inputs are made when it is first opened (these parts "
+              "are what the page open above does not wait for; the Deployment card starts above the fold and "
+              "appears a moment after the first paint). Bokeh 3.9.2 worked out the default of every property of "
+              "a model it serialized and then dropped it: the browser's pull of a page took 86 ms of CPU, now 15 "
+              "ms for the same message, and Bokeh's callback-signature diagnostics are off (app/panel_patches.py; "
+              "together with the parts, a session's build went from ~0.7 to ~0.5 s of server CPU). "
+              "Panel 1.9.4 dropped the changes made between the browser's pull and its "
               "rendered report, so parts built then never arrived: a session now counts as connected from the "
               "pull (app/panel_patches.py). A full garbage collection holds the loop too: the imported modules "
-              "are frozen out of the collector and Panel's extra collection after closed sessions is not run "
-              "(app/heap.py). The minimal app's own server also answers `/liveness` late while its page opens, "
-              "on a loaded machine: that part is Bokeh's and the machine's.",
+              "and each session's page once built are frozen out of the collector, and what closed sessions "
+              "leave is collected when no session is left or every 20 closed (app/heap.py); Panel's extra "
+              "collection after closed sessions is not run. The minimal app's own server also answers "
+              "`/liveness` late while its page opens, on a loaded machine: that part is Bokeh's and the machine's "
+              "(Chromium, on the same two cores, takes most of them while a page loads). On the server, after the "
+              "first page no turn of the event loop took more than ~70 ms of CPU while pages opened (each "
+              "callback timed, sessions opened one after another: the session's first part with Panel's "
+              "template, the pull, a card's five fields); the longest `/liveness` answers above are such turns "
+              "stretched several times on a machine whose two cores the browser and other work share.",
               "", "Where the time of an update goes: the server's part is in the table; the rest is the websocket "
               "messages and the browser drawing the summary, the three Bokeh plots and the 3D view. The 3D view is "
               "a 2D-canvas drawing (app/beam3d.js): with plotly's WebGL scene, software rendering on a machine "
