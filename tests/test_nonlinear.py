@@ -112,14 +112,15 @@ def test_a_folded_link_is_refused():
         for reach in (1.0, 1.2):
             u = np.zeros(2 * n)
             u[n - 1] = reach * L  # the root link P_n P_(n+1) lies along b1
-            with pytest.raises(NonlinearError, match="a link turned 90 degrees to the b3 axis: the chain folded "
-                                                     r"\(far outside the range of any beam model\)"):
+            message = r"a link turned 90 degrees to the b3 axis: the chain folded \(far outside the range of any beam model\)"
+            with pytest.raises(NonlinearError, match=message):
                 st.potential(u)
-            with pytest.raises(NonlinearError, match="a link turned 90 degrees"):
+            with pytest.raises(NonlinearError, match=message):
                 st.rhs(np.concatenate([u, np.zeros(2 * n)]), np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)
         u = np.zeros(2 * n)
         u[n - 1] = 0.9 * L
         assert np.isfinite(st.potential(u))
+        assert np.all(np.isfinite(st.rhs(np.concatenate([u, np.zeros(2 * n)]), np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)))
 
 
 def test_damping_is_modal_on_every_mode_and_matches_reference():
@@ -134,6 +135,10 @@ def test_damping_is_modal_on_every_mode_and_matches_reference():
         Cp = st.Cx if plane == 0 else st.Cy
         assert np.allclose(Phi.T @ Cp @ Phi, np.diag(2 * z * Om), atol=1e-10 * Om.max())
     assert np.allclose(st.modes[0][2], zeta[0::2]) and np.allclose(st.modes[1][2], zeta[1::2])
+    for given, zx, zy in (([0.02, 0.07], [0.02] * n, [0.07] * n),  # x1, y1: every mode of each plane
+                          ([0.02, 0.07, 0.03], [0.02] + [0.03] * (n - 1), [0.07] * n)):  # beyond: the plane's last
+        st = Stage.build(n, RHO, EI, EJ, L, given)
+        assert np.array_equal(st.modes[0][2], zx) and np.array_equal(st.modes[1][2], zy)
 
 
 def test_small_deflection_limits():

@@ -387,7 +387,7 @@ def _plane_zetas(zeta, n):
         return np.full(n, z[0]), np.full(n, z[0])
     zx, zy = list(z[0::2]), list(z[1::2])
     zx += [zx[-1]] * max(0, n - len(zx))
-    zy += [zy[-1] if zy else zx[-1]] * max(0, n - len(zy))
+    zy += [zy[-1]] * max(0, n - len(zy))
     return np.asarray(zx[:n]), np.asarray(zy[:n])
 
 
