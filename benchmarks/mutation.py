@@ -105,18 +105,30 @@ def collect(work: Path) -> dict[str, dict]:
     return out
 
 
-def diff_of(work: Path, name: str) -> str:
-    """The mutant's changed lines (``mutmut show``, about a second each: kept in the run's folder)."""
+_DIFFS = """
+import json, sys
+from mutmut.mutation.diff_apply import get_diff_for_mutant
+out = {}
+for name, path in json.loads(sys.stdin.read()):
+    changed = [ln for ln in get_diff_for_mutant(name, path=path).splitlines()
+               if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+    out[name] = " / ".join(ln.strip() for ln in changed)[:200]
+print(json.dumps(out))
+"""
+
+
+def diffs_of(work: Path, names: dict[str, str]) -> dict[str, str]:
+    """The changed lines of each mutant ({name: module path}), worked out in one process (``mutmut
+    show`` costs a second each) and kept in the run's folder for the next report."""
     cache = work / "mutation-diffs.json"
     known = json.loads(cache.read_text()) if cache.exists() else {}
-    if name not in known:
-        mutmut = Path(sys.executable).with_name("mutmut")
-        text = subprocess.run([str(mutmut), "show", name], cwd=work, capture_output=True, text=True,
-                              env=dict(os.environ, PYTHONPATH=str(work))).stdout
-        changed = [ln for ln in text.splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
-        known[name] = " / ".join(ln.strip() for ln in changed)[:200]
+    todo = [(n, p) for n, p in names.items() if n not in known]
+    if todo:
+        out = subprocess.run([sys.executable, "-c", _DIFFS], cwd=work, input=json.dumps(todo), capture_output=True,
+                             text=True, env=dict(os.environ, PYTHONPATH=str(work)), check=True).stdout
+        known.update(json.loads(out))
         cache.write_text(json.dumps(known, indent=0))
-    return known[name]
+    return known
 
 
 def report(root: Path) -> str:
@@ -148,8 +160,9 @@ def report(root: Path) -> str:
              *(["Test selection of each run (module group: pytest arguments):", "", *selections, ""] if selections else []),
              "Surviving mutants, and mutants that no selected test reaches:", ""]
     for module, (work, r) in res.items():
+        diffs = diffs_of(work, {name: module for name in r["survivors"]})
         for name in r["survivors"]:
-            lines.append(f"- `{name}`: `{diff_of(work, name)}`")
+            lines.append(f"- `{name}`: `{diffs[name]}`")
     return "\n".join(lines)
 
 
