@@ -112,7 +112,7 @@ def test_a_folded_link_is_refused():
         for reach in (1.0, 1.2):
             u = np.zeros(2 * n)
             u[n - 1] = reach * L  # the root link P_n P_(n+1) lies along b1
-            message = r"a link turned 90 degrees to the b3 axis: the chain folded \(far outside the range of any beam model\)"
+            message = r"^a link turned 90 degrees to the b3 axis: the chain folded \(far outside the range of any beam model\)$"
             with pytest.raises(NonlinearError, match=message):
                 st.potential(u)
             with pytest.raises(NonlinearError, match=message):
@@ -258,7 +258,7 @@ def test_switch_state_is_exact():
     y2 = switch_state(y, n, n - 1)
     assert y2.size == 4 * (n - 1)
     assert np.array_equal(y2.reshape(4, n - 1), y.reshape(4, n)[:, :-1])
-    with pytest.raises(ValueError, match="a switch changes n by one, not 4 -> 6"):
+    with pytest.raises(ValueError, match="^a switch changes n by one, not 4 -> 6$"):
         switch_state(y, n, n + 2)
 
 
@@ -433,7 +433,7 @@ def _spinup_chain(n=3, L=4.0, zeta=0.0):
     return ch, Os, sc, ec.Inputs(omega, omega_dot, lambda t: d, lambda t: 0.0, lambda t: 0.0), rise
 
 
-def test_linearised_model_is_the_exact_linearisation_and_counts_its_evaluations():
+def test_calibration_mode_is_the_exact_linearisation_and_counts_its_evaluations():
     """Model(linearised=True) (the calibration mode) against the truth's linearisation of the exact
     chain about the straight configuration, at two times of a spin-up (a value kept for another time
     would show): a deflected state (deflections of twice the link: the model is linear), a state
@@ -490,12 +490,12 @@ def test_linearised_steady_spin_is_the_linear_equilibrium_and_failures_are_named
     raw = _spinup_chain(n, L)[2].to_dict()
     raw["initial_state"] = "steady_spin"
     assert not np.any(Model(Scenario.from_dict(raw)).initial_state())  # a spin-up starts from omega = 0
-    with pytest.raises(NonlinearError, match="Newton did not converge"):
+    with pytest.raises(NonlinearError, match="^steady-spin equilibrium: Newton did not converge$"):
         Model(sc).steady_state(0.0, n, max_iter=1)
     raw = sc.to_dict()
     raw["boom"].update(EI_Nm2=0.0, EJ_Nm2=0.0)
     raw["spin"]["omega_rad_s"] = [0.0, 0.0, 0.0]
-    with pytest.raises(NonlinearError, match="no steady-spin equilibrium.*use initial_state = rest_undeformed"):
+    with pytest.raises(NonlinearError, match=r"^no steady-spin equilibrium at t = 0 \(the spun chain is singular\); use initial_state = rest_undeformed$"):
         Model(Scenario(raw)).steady_state(0.0, n)
 
 
@@ -525,7 +525,7 @@ def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_freque
     assert len(parts) == 1 and parts[0][0] == 1.0
     assert np.array_equal(parts[0][1].t, whole.t) and np.array_equal(parts[0][1].tip_y, whole.tip_y)
     assert np.array_equal(parts[0][1].root_moment, whole.root_moment)
-    with pytest.raises(ValueError, match="one entry method, 'fast'.*use simulate_nonlinear for its solver options"):
+    with pytest.raises(ValueError, match="^method 'reference': the nonlinear model has one entry method, 'fast' .*; use simulate_nonlinear for its solver options$"):
         wispsim.simulate(sc, method="reference")
     Ju, Jv, _ = ec.linearize(ch, 0.0, ec.Inputs.constant(omega, sc.chain["exit_offset_m"] + L))
     lam = np.linalg.eigvals(np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]]))
