@@ -554,25 +554,27 @@ def test_runs_on_given_times_and_across_nearly_equal_breakpoints_follow_the_exac
     assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))  # measured 4e-9
     raw = sc.to_dict()
     raw["spin"].update(kind="table", table_t_s=[0.0, 0.5 * T, 0.5 * T + 5e-12, 2 * T], table_omega_rad_s=[list(omega)] * 4)
-    table = Model(Scenario.from_dict(raw), tol=1e-5)
-    Y = np.array(table.integrate(t)[2])[:, : 2 * n]
-    assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))
+    for table in (Model(Scenario.from_dict(raw), tol=1e-5), Model(Scenario.from_dict(raw), method="DOP853", rtol=1e-9)):
+        Y = np.array(table.integrate(t)[2])[:, : 2 * n]  # the scipy path: pieces end between outputs
+        assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))
 
 
 def test_linearised_root_moment_is_the_linearised_eq52():
     """Model(linearised=True).outputs: Eq. 52 linearised about the straight chain, along states of
     the linearised dynamics, against the truth's linearised Eq. 52 (central differences in u, udot,
     uddot of its exact moment) with its own linearised accelerations; a deflected state, one that
-    moves without deflection and rest, at three times of a spin-up (the last two carry no moment:
+    moves without deflection, rest and a small deflection (every entry below 1), at four times of a
+    spin-up (the second and third carry no moment:
     linearised, Eq. 52 is the root spring's torque, tests/test_truths_exact_chain.py)."""
     n, L = 3, 4.0
     ch, Os, sc, inputs, rise = _spinup_chain(n, L)
     m = Model(sc, linearised=True)
     rng = np.random.default_rng(17)
     states = [np.concatenate([rng.normal(size=2 * n) * 0.5 * L, rng.normal(size=2 * n) * L * Os]),
-              np.concatenate([np.zeros(2 * n), rng.normal(size=2 * n) * 0.1 * L * Os]), np.zeros(4 * n)]
-    t = np.array([0.2, 0.55, 0.9]) * rise
-    r = m.outputs(t, np.full(3, n), states)
+              np.concatenate([np.zeros(2 * n), rng.normal(size=2 * n) * 0.1 * L * Os]), np.zeros(4 * n),
+              np.concatenate([rng.normal(size=2 * n) * 0.02 * L, rng.normal(size=2 * n) * 0.02 * L * Os])]
+    t = np.array([0.2, 0.55, 0.9, 1.2]) * rise
+    r = m.outputs(t, np.full(4, n), states)
     assert r.method == "linearised"
     scale = np.hypot(r.root_moment_1, r.root_moment_2).max()
     for i, (ti, y) in enumerate(zip(t, states)):
