@@ -596,6 +596,11 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "| server processes | update latency p50 / p95 / max | updates/s | errors | session open p50 | "
         "server CPU (cores busy) | server RSS, peak | machine load |",
         "|---|---|---|---|---|---|---|---|", *rows, "", *_summary_lines(reports),
+        "- The p95 is set by the first round, when all sessions change ω₁ at the same moment, right after the "
+        "last pages opened: each run goes to a worker thread once and comes back when its result (or a "
+        "window worth showing) is ready, and the parts of a page below the fold wait for the runs under way "
+        "(at most 1 s each); before, every solver window of every run waited its turn on the event loop "
+        "behind the pages still being built, and that round's updates took 2-3 s.",
         "- One process runs every session's Python (building pages, validating, serialising updates) on one "
         "event loop, and the solver in threads that share its interpreter lock: it uses at most about one "
         "core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
