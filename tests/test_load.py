@@ -96,11 +96,10 @@ def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
         want = {name: f"{wispsim.simulate(wispsim.preset(name)).summary['peak_root_moment_Nm']:.4g}"
                 for name in ("fig1", "fig2")}
         names = [("fig1", "fig2")[i % 2] for i in range(8)]
-        shown: dict[int, object] = {}
-        opened = threading.Barrier(len(names) + 1, timeout=180)
+        shown: dict[tuple[int, int], object] = {}
         release = threading.Event()
 
-        def hold_session(i, name):
+        def hold_session(key, name, opened):
             # Each session opened, read and closed in its own thread (a bokeh.client session belongs to
             # the event loop of the thread that made it), all open together, as a team does: the kernel
             # hands each connection to a process waiting in accept, so one after another on an idle
@@ -110,25 +109,34 @@ def test_serve_script_with_two_processes_serves_sessions_from_both(tmp_path):
                 session = pull_session(url=f"http://127.0.0.1:{port}/app", arguments={"preset": name})
                 _, summary, _ = lt.find_models(session.document)
                 found = re.search(r'ws-peak-M">([^<]*)<', html.unescape(summary.text))
-                shown[i] = found.group(1) if found else summary.text[:300]
+                shown[key] = found.group(1) if found else summary.text[:300]
             except Exception as exc:  # noqa: BLE001 - reported by the main thread's assertion
-                shown[i] = exc
+                shown[key] = exc
             opened.wait()
             release.wait(180)
             if session is not None:
                 session.close()
 
-        threads = [threading.Thread(target=hold_session, args=(i, name), daemon=True) for i, name in enumerate(names)]
-        for t in threads:
-            t.start()
+        threads = []
         try:
-            opened.wait()
-            for i, name in enumerate(names):
-                assert shown[i] == want[name], (name, shown[i])
-            # each open session is a websocket held by the worker process that serves it
-            held = {w.pid: sum(1 for c in w.net_connections("tcp") if c.laddr.port == port and c.status == "ESTABLISHED")
-                    for w in workers}
-            assert all(n >= 1 for n in held.values()) and sum(held.values()) >= len(names), held
+            # A process that wakes first accepts every connection already waiting: a batch that all
+            # reached one process is followed by another (at most three), the first ones held open.
+            for batch in range(3):
+                opened = threading.Barrier(len(names) + 1, timeout=180)
+                new = [threading.Thread(target=hold_session, args=((batch, i), name, opened), daemon=True)
+                       for i, name in enumerate(names)]
+                threads += new
+                for t in new:
+                    t.start()
+                opened.wait()
+                for i, name in enumerate(names):
+                    assert shown[batch, i] == want[name], (name, shown[batch, i])
+                # each open session is a websocket held by the worker process that serves it
+                held = {w.pid: sum(1 for c in w.net_connections("tcp") if c.laddr.port == port and c.status == "ESTABLISHED")
+                        for w in workers}
+                if all(n >= 1 for n in held.values()):
+                    break
+            assert all(n >= 1 for n in held.values()) and sum(held.values()) >= len(threads), held
         finally:
             release.set()
             for t in threads:
