@@ -23,6 +23,12 @@ from scipy.integrate import solve_ivp
 from .equations import system_matrices
 
 FAST_MAX_STEP_S = 1.0
+# Steps per length timescale l / |l_dot| while the length changes (both linear models): the
+# coefficients drift with l, and on fast deployments 1 s steps were 1.5-2e-4 of the peak off the
+# reference in M (a 300 s smooth extrusion 15 -> 60 m or retraction 60 -> 15 m; the fast path's bar
+# is 1e-4), with this rule 2e-5 to 6e-5; the paper's cases keep their steps
+# (tests/test_fast_deployments.py).
+STEPS_PER_LENGTH_TIMESCALE = 200.0
 GAUSS = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 
 
@@ -148,6 +154,16 @@ def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step) -> np.ndarray:
     gap_of = np.repeat(np.arange(len(gaps)), pieces)
     within = np.arange(len(gap_of)) - np.repeat(np.cumsum(pieces) - pieces, pieces)
     return np.append(nodes[gap_of] + gaps[gap_of] * (within / pieces[gap_of]), nodes[-1])
+
+
+def length_limited(nodes: np.ndarray, kinematics) -> np.ndarray:
+    """The nodes subdivided so that no step exceeds the length timescale at its ends, the shorter l
+    over the larger |l_dot|, by STEPS_PER_LENGTH_TIMESCALE (``kinematics(t)`` -> l, l_dot, l_ddot)."""
+    length, l_dot, _ = kinematics(nodes)
+    speed = np.maximum(np.abs(l_dot[:-1]), np.abs(l_dot[1:]))
+    with np.errstate(divide="ignore"):
+        limit = np.minimum(length[:-1], length[1:]) / speed / STEPS_PER_LENGTH_TIMESCALE
+    return step_nodes(nodes, np.zeros(0), limit)
 
 
 def magnus_exponents(A1, A2, h) -> np.ndarray:

@@ -15,8 +15,8 @@ from scipy.integrate import solve_ivp
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, magnus_exponents, output_windows,
-                         settled_runs, small_matmul, step_nodes)
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
+                         output_windows, settled_runs, small_matmul, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -86,13 +86,13 @@ class Prepared:
     def step_nodes(self) -> np.ndarray:
         """Output times, input breakpoints, and subdivisions by the step rule above (the modes'
         frequencies Omega / l^2 taken at the shorter end of each interval's length range; the phase
-        rules only while the length changes)."""
+        rules only while the length changes), then by the length timescale (``length_limited``)."""
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
         ends = self.base.length(nodes)[0]
         shortest = np.minimum(ends[:-1], ends[1:])
         phase_step = shortest**2 * min(self.max_phase / self.omega_hat, FIRST_MODE_PHASE_PER_STEP_RAD / self.omega_first)
         by_phase = np.where(nodes[:-1] < self.plan.t_end, phase_step, np.inf)
-        return step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, by_phase))
+        return length_limited(step_nodes(nodes, np.zeros(0), np.minimum(self.max_step, by_phase)), self.base.length)
 
     def scalars(self, functions) -> np.ndarray:
         """The scalar functions of time of Eq. B5's affine form (``term_scalars``) that act on the

@@ -8,7 +8,8 @@ import numpy as np
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         integrate_reference, magnus_exponents, output_windows, settled_runs, step_nodes)
+                         integrate_reference, length_limited, magnus_exponents, output_windows, settled_runs,
+                         step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -76,7 +77,7 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
 
 
 def _step_plan(prep: Prepared):
-    nodes = step_nodes(prep.t_out, prep.breaks, prep.max_step)
+    nodes = length_limited(step_nodes(prep.t_out, prep.breaks, prep.max_step), prep.plan.kinematics)
     stage = prep.plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
     switch_after = np.append(np.diff(stage), 0)
     return nodes, stage, switch_after
