@@ -210,10 +210,11 @@ def write_docs(report):
              "make every wall-clock figure slower; the ratios are the portable figures). Times are best-of-N.", "",
              "| measurement | result |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
     lines += ["", "How: Eq. 26 is linear between switches; the fast path takes fourth-order Magnus steps "
-              "(exact for frozen coefficients; the step, at most 1 s, follows the inputs' timescale and "
-              "at most 40 rad of phase of the fastest kept mode), balances each exponent per oscillator, "
-              "computes all step exponentials in one vectorised scaling-and-squaring call and reuses them over "
-              "a held length, and forms the states in blocks of 32 steps; a plane that stays at rest (a spin "
+              "(exact for frozen coefficients; the step, at most 1 s, follows the inputs' timescale, "
+              "1/200 of the length timescale l/|l_dot| and at most 40 rad of phase of the fastest kept mode), "
+              "balances each exponent per oscillator, exponentiates only a few steps of each smooth piece "
+              "(interpolating the rest) and the settled steps once per length, and forms the states in blocks of "
+              "32 steps; a plane that stays at rest (a spin "
               "normal to the boom, as in Figs. 1 and 2) is left out (docs/model.md, 'Numerical integration'); "
               "modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
               "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "
