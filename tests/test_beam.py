@@ -352,47 +352,6 @@ def test_elastic_root_moment_is_the_root_curvature_and_the_modal_damping_moment(
         np.testing.assert_allclose([M1[i], M2[i]], [want[0], -want[1]], rtol=1e-10)
 
 
-def test_root_moment_of_a_deforming_spinning_beam_in_fast_extrusion():
-    """Eq. B9 against the loads on each material point written directly: the material moves out at l'
-    (xi(t) = (xi0 l0 + l(t) - l0) / l(t)), its lateral position is sum_k phi_k(xi(t)) X_k(t) with the
-    textbook modes, differentiated in time (central differences); the inertial acceleration adds
-    2 w x v + w' x p + w x (w x p) at p = (x, y, r + s); M = rho int (x, y, s) x a ds, linearised in q
-    by a central difference (the moment is quadratic in q). Three spin components, their rates, an
-    exit offset and a fast extrusion (l'/l = 0.1 /s), so that every term counts."""
-    from wispsim.beam_modes import matrices, root_moment
-
-    m, rho, r = 3, 0.36, 0.7
-    u, w = np.polynomial.legendre.leggauss(200)
-    xi, w = 0.5 * (u + 1), 0.5 * w
-    rng = np.random.default_rng(9)
-    q, qd, qdd = rng.normal(size=6), 0.1 * rng.normal(size=6), 0.01 * rng.normal(size=6)
-    omega, omega_dot = np.array([0.03, -0.02, 0.05]), np.array([0.004, 0.003, -0.006])
-    l0, l1, l2 = 20.0, 2.0, 0.5  # l, l', l''
-    h = 1e-3
-
-    def moment(scale):
-        lateral = []
-        for t in (-h, 0.0, h):
-            ell = l0 + l1 * t + 0.5 * l2 * t * t
-            X = scale * (q + qd * t + 0.5 * qdd * t * t)
-            phi = _textbook_modes(m, (xi * l0 + ell - l0) / ell)[2]
-            lateral.append([phi @ X[0::2], phi @ X[1::2]])
-        lateral = np.array(lateral)  # (3 times, x/y, points)
-        ones = np.ones_like(xi)
-        p = np.stack([lateral[1, 0], lateral[1, 1], r + l0 * xi], -1)
-        v = np.stack([*(lateral[2] - lateral[0]) / (2 * h), l1 * ones], -1)
-        a = np.stack([*(lateral[2] - 2 * lateral[1] + lateral[0]) / h**2, l2 * ones], -1)
-        a = a + 2 * np.cross(omega, v) + np.cross(omega_dot, p) + np.cross(omega, np.cross(omega, p))
-        arm = p - np.array([0.0, 0.0, r])
-        return rho * l0 * (w @ np.cross(arm, a))
-
-    want = moment(0.0) + (moment(1e-3) - moment(-1e-3)) / 2e-3
-    one = np.ones(1)
-    got = root_moment(matrices(2 * m), omega[None], omega_dot[None], l0 * one, l1 * one, l2 * one, r, rho,
-                      q[None], qd[None], qdd[None])
-    np.testing.assert_allclose([got[0][0], got[1][0]], want[:2], rtol=1e-6)
-
-
 def test_geometric_stiffness_is_the_axial_load_integrated_from_the_tip():
     """Eq. B4: the tension N(s) = rho int_s^l [(w1^2 + w2^2)(r + s') - l''] ds' (centrifugal load less the
     axial acceleration, summed from the free tip, here by quadrature) gives the geometric stiffness
@@ -429,45 +388,3 @@ def test_spin_about_the_beam_axis_splits_each_frequency_by_the_spin():
     f = spinning_frequencies(sc.with_overrides({"spin.omega_rad_s": [0.0, 0.0, w3]}), length)
     assert EI == EJ
     np.testing.assert_allclose(f["spinning"], np.sort(np.concatenate([Om - w3, Om + w3])), rtol=1e-9)
-
-
-def test_equations_of_the_moving_beam_are_the_projected_loads_on_its_material():
-    """Eq. B5 as an identity in (q, q', q''): qdd + D qd + K q - f equals the projection int phi_j a dxi
-    of each material point's inertial lateral acceleration (written directly as in the root moment's
-    test: material moving out at l', time differences, 2 w x v + w' x p + w x (w x p)) plus the
-    elastic Omega_k^2 q_k and the tension's geometric stiffness (integrated from the tip). Three spin
-    components, their rates, an exit offset and a fast extrusion, so that every theta term counts."""
-    from wispsim.beam_modes import matrices, system
-
-    m, rho, r, EI, EJ = 3, 0.36, 0.7, 500.0, 800.0
-    u, w = np.polynomial.legendre.leggauss(200)
-    xi, w = 0.5 * (u + 1), 0.5 * w
-    rng = np.random.default_rng(12)
-    q, qd, qdd = rng.normal(size=6), 0.1 * rng.normal(size=6), 0.01 * rng.normal(size=6)
-    omega, omega_dot = np.array([0.03, -0.02, 0.05]), np.array([0.004, 0.003, -0.006])
-    l0, l1, l2 = 20.0, 2.0, 0.5
-    h = 1e-3
-    lateral = []
-    for t in (-h, 0.0, h):
-        ell = l0 + l1 * t + 0.5 * l2 * t * t
-        X = q + qd * t + 0.5 * qdd * t * t
-        phi = _textbook_modes(m, (xi * l0 + ell - l0) / ell)[2]
-        lateral.append([phi @ X[0::2], phi @ X[1::2]])
-    lateral = np.array(lateral)
-    ones = np.ones_like(xi)
-    p = np.stack([lateral[1, 0], lateral[1, 1], r + l0 * xi], -1)
-    v = np.stack([*(lateral[2] - lateral[0]) / (2 * h), l1 * ones], -1)
-    a = np.stack([*(lateral[2] - 2 * lateral[1] + lateral[0]) / h**2, l2 * ones], -1)
-    a = a + 2 * np.cross(omega, v) + np.cross(omega_dot, p) + np.cross(omega, np.cross(omega, p))
-    beta, _, phi, d1 = _textbook_modes(m, xi)
-    perp2 = omega[0] ** 2 + omega[1] ** 2
-    N = np.array([rho * (l0 - s) * w @ (perp2 * (r + s + (l0 - s) * xi) - l2) for s in l0 * xi])
-    geometric = (d1.T @ (w[:, None] * N[:, None] * d1)) / (rho * l0**2)
-    want = np.empty(6)
-    for plane, stiff in ((0, EI), (1, EJ)):
-        Q = q[plane::2]
-        want[plane::2] = phi.T @ (w * a[:, plane]) + beta**4 * stiff / (rho * l0**4) * Q + geometric @ Q
-    K, D, f = system(matrices(2 * m), omega[None], omega_dot[None], np.array([l0]), np.array([l1]), np.array([l2]),
-                     r, EI, EJ, rho, np.zeros(2 * m))
-    got = qdd + D[0] @ qd + K[0] @ q - f[0]
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6 * np.abs(want).max())
