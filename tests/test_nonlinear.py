@@ -553,7 +553,7 @@ def test_runs_on_given_times_and_across_nearly_equal_breakpoints_follow_the_exac
     Y = np.array(states)[:, : 2 * n]
     assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))  # measured 4e-9
     raw = sc.to_dict()
-    raw["spin"].update(kind="table", table_t_s=[0.0, 0.5 * T, 0.5 * T + 5e-12, 2 * T], table_omega_rad_s=[list(omega)] * 4)
+    raw["spin"].update(kind="table", table_t_s=[0.0, 1.3 * T, 1.3 * T + 5e-12, 2 * T], table_omega_rad_s=[list(omega)] * 4)
     for table in (Model(Scenario.from_dict(raw), tol=1e-5), Model(Scenario.from_dict(raw), method="DOP853", rtol=1e-9)):
         Y = np.array(table.integrate(t)[2])[:, : 2 * n]  # the scipy path: pieces end between outputs
         assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))
