@@ -100,7 +100,8 @@ def test_accelerations_match_dense_lagrangian(n):
         assert st.potential(u) == pytest.approx(float(ec.potential(ch, u[None])[0]), rel=1e-13)
         r, rd, _, _ = st.positions(u, ud, d, dd)  # the exact kinematics (axial rates from the links)
         r_ref, rd_ref, _, _ = ec._kinematics(ch, u[None], ud[None], np.array([d]), np.array([dd]))
-        assert np.allclose(r, r_ref[0], rtol=0, atol=1e-14 * L) and np.allclose(rd, rd_ref[0], rtol=0, atol=1e-14 * L * Os)
+        assert np.allclose(r, r_ref[0], rtol=0, atol=1e-14 * L)
+        assert np.allclose(rd, rd_ref[0], rtol=0, atol=1e-14 * L * Os)
     assert worst < 6e-15  # measured 1.5e-15 (n = 8): the two formulations agree to round-off
 
 
@@ -112,7 +113,8 @@ def test_a_folded_link_is_refused():
         for reach in (1.0, 1.2):
             u = np.zeros(2 * n)
             u[n - 1] = reach * L  # the root link P_n P_(n+1) lies along b1
-            message = r"^a link turned 90 degrees to the b3 axis: the chain folded \(far outside the range of any beam model\)$"
+            message = (r"^a link turned 90 degrees to the b3 axis: the chain folded "
+                       r"\(far outside the range of any beam model\)$")
             with pytest.raises(NonlinearError, match=message):
                 st.potential(u)
             with pytest.raises(NonlinearError, match=message):
@@ -120,7 +122,8 @@ def test_a_folded_link_is_refused():
         u = np.zeros(2 * n)
         u[n - 1] = 0.9 * L
         assert np.isfinite(st.potential(u))
-        assert np.all(np.isfinite(st.rhs(np.concatenate([u, np.zeros(2 * n)]), np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)))
+        y = np.concatenate([u, np.zeros(2 * n)])
+        assert np.all(np.isfinite(st.rhs(y, np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)))
 
 
 def test_damping_is_modal_on_every_mode_and_matches_reference():
@@ -495,7 +498,8 @@ def test_linearised_steady_spin_is_the_linear_equilibrium_and_failures_are_named
     raw = sc.to_dict()
     raw["boom"].update(EI_Nm2=0.0, EJ_Nm2=0.0)
     raw["spin"]["omega_rad_s"] = [0.0, 0.0, 0.0]
-    with pytest.raises(NonlinearError, match=r"^no steady-spin equilibrium at t = 0 \(the spun chain is singular\); use initial_state = rest_undeformed$"):
+    with pytest.raises(NonlinearError, match=r"^no steady-spin equilibrium at t = 0 \(the spun chain is singular\); "
+                                             r"use initial_state = rest_undeformed$"):
         Model(Scenario(raw)).steady_state(0.0, n)
 
 
@@ -525,7 +529,8 @@ def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_freque
     assert len(parts) == 1 and parts[0][0] == 1.0
     assert np.array_equal(parts[0][1].t, whole.t) and np.array_equal(parts[0][1].tip_y, whole.tip_y)
     assert np.array_equal(parts[0][1].root_moment, whole.root_moment)
-    with pytest.raises(ValueError, match="^method 'reference': the nonlinear model has one entry method, 'fast' .*; use simulate_nonlinear for its solver options$"):
+    with pytest.raises(ValueError, match="^method 'reference': the nonlinear model has one entry method, 'fast' .*; "
+                                         "use simulate_nonlinear for its solver options$"):
         wispsim.simulate(sc, method="reference")
     Ju, Jv, _ = ec.linearize(ch, 0.0, ec.Inputs.constant(omega, sc.chain["exit_offset_m"] + L))
     lam = np.linalg.eigvals(np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]]))
@@ -553,7 +558,8 @@ def test_runs_on_given_times_and_across_nearly_equal_breakpoints_follow_the_exac
     Y = np.array(states)[:, : 2 * n]
     assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))  # measured 4e-9
     raw = sc.to_dict()
-    raw["spin"].update(kind="table", table_t_s=[0.0, 1.3 * T, 1.3 * T + 5e-12, 2 * T], table_omega_rad_s=[list(omega)] * 4)
+    raw["spin"].update(kind="table", table_t_s=[0.0, 1.3 * T, 1.3 * T + 5e-12, 2 * T],
+                       table_omega_rad_s=[list(omega)] * 4)
     for table in (Model(Scenario.from_dict(raw), tol=1e-5), Model(Scenario.from_dict(raw), method="DOP853", rtol=1e-9)):
         Y = np.array(table.integrate(t)[2])[:, : 2 * n]  # the scipy path: pieces end between outputs
         assert np.max(np.abs(Y - U)) < 1e-6 * np.max(np.abs(U))
