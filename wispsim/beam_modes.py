@@ -15,6 +15,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .integrate import small_matmul
+
 _GAUSS_POINTS = 160  # exact to round-off for 8 modes per plane (beta ~ 23.6): products oscillate < 8 periods
 
 
@@ -224,7 +226,7 @@ def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, 
     theta = l_dot / length
     theta_dot = l_ddot / length - theta**2
     (m0y, m1y, J1y, J2y, m1x, J1x, m0x, J2x, J1y_d, m1x_d, J1x_d, m1y_d, m1y_dd, m1x_dd) = \
-        (np.concatenate([q, qd, qdd], axis=1) @ _moment_projections(mats.nu)).T
+        small_matmul(np.concatenate([q, qd, qdd], axis=1), _moment_projections(mats.nu)).T
     perp2 = w1**2 + w2**2
     lever = r / 2 + length / 3
     int_a1 = m1x_dd + 2 * theta * J1x_d + theta_dot * J1x + theta**2 * J2x - 2 * w3 * (m1y_d + theta * J1y) \

@@ -118,7 +118,7 @@ class Prepared:
         z = np.concatenate([q[:, act], qd[:, act], np.ones((len(q), 1))], axis=1)
         qdd = np.zeros_like(q)
         # sum_c s_c R_c z as one product: (s outer z) against the stacked R_c
-        qdd[:, act] = (scalars[:, :, None] * z[:, None, :]).reshape(len(q), -1) @ self.terms_by_row
+        qdd[:, act] = small_matmul((scalars[:, :, None] * z[:, None, :]).reshape(len(q), -1), self.terms_by_row)
         return qdd
 
     def initial_state(self) -> np.ndarray:
