@@ -56,6 +56,12 @@ def converged_fig1():
 GLIBC_DEFAULT_THRESHOLD_BYTES = 128 << 10  # glibc's static M_MMAP_THRESHOLD / M_TRIM_THRESHOLD
 
 
+def allocator_effect_fresh(quick: bool) -> dict | None:
+    """``allocator_effect`` in a fresh process: the heap of the runs before would decide it."""
+    cmd = [sys.executable, __file__, "--allocator-only"] + (["--quick"] if quick else [])
+    return json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+
+
 def allocator_effect(quick: bool) -> dict | None:
     """The beam's Fig. 1 with glibc's default allocator thresholds and with wispsim's
     (``wispsim.allocator``), alternated in one process (CPU time, best of N each); None off glibc."""
@@ -120,7 +126,11 @@ def main():
     ap.add_argument("--quick", action="store_true", help="skip the slow reference/naive runs of the fine model")
     ap.add_argument("--json", help="write the figures as JSON here")
     ap.add_argument("--write-docs", action="store_true", help="regenerate docs/performance.md from this run")
+    ap.add_argument("--allocator-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.allocator_only:
+        print(json.dumps(allocator_effect(args.quick)))
+        return
     report = {}
     fig1 = wispsim.preset("fig1")
     wispsim.simulate(fig1)
@@ -149,7 +159,7 @@ def main():
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
     report["frontier"], report["frontier_converged"] = frontier(args.quick)
-    report["allocator"] = allocator_effect(args.quick)
+    report["allocator"] = allocator_effect_fresh(args.quick)
     report["frontier_load"] = os.getloadavg()[0]
 
     f = report["fig1"]
@@ -247,7 +257,7 @@ def frontier_section(report) -> list[str]:
                 "A run makes temporaries of 0.1-10 MB (stacks of step matrices). With glibc's default thresholds "
                 "(128 KiB) each is handed back to the system when freed and faulted in again, page by page, on the "
                 "next run; importing wispsim sets them so that freed blocks up to 32 MB stay in the process "
-                "(`wispsim/allocator.py`). The beam's Fig. 1, alternated in one process (CPU time, best of N): "
+                "(`wispsim/allocator.py`). The beam's Fig. 1, alternated in one fresh process (CPU time, best of N): "
                 f"{a['glibc_default_ms']:.2f} ms with glibc's defaults, {a['wispsim_ms']:.2f} ms with wispsim's "
                 f"({100 * (1 - a['wispsim_ms'] / a['glibc_default_ms']):.0f} % less)."]
     return out
