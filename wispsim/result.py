@@ -61,6 +61,7 @@ def peak_link_rotation(x, y, n_links, link_length: float) -> tuple[float, int]:
     fx, fy = x.ravel(), y.ravel()
     s, sy = np.empty(x.size), np.empty(x.size)  # squared lengths of the links along the flattened rows
     for d, f in ((s, fx), (sy, fy)):
+        d[-1] = np.nan  # no link after the last particle: NaN, not the buffer's garbage (which could overflow)
         np.subtract(f[:-1], f[1:], out=d[:-1])
         np.multiply(d, d, out=d)
     s += sy
