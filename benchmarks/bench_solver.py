@@ -127,9 +127,14 @@ def main():
     ap.add_argument("--json", help="write the figures as JSON here")
     ap.add_argument("--write-docs", action="store_true", help="regenerate docs/performance.md from this run")
     ap.add_argument("--allocator-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--frontier-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.allocator_only:
         print(json.dumps(allocator_effect(args.quick)))
+        return
+    if args.frontier_only:
+        rows, converged = frontier(args.quick)
+        print(json.dumps({"rows": rows, "converged": converged}))
         return
     report = {}
     fig1 = wispsim.preset("fig1")
@@ -158,7 +163,11 @@ def main():
     ei, ej = fig1.bending_stiffness
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
-    report["frontier"], report["frontier_converged"] = frontier(args.quick)
+    # in a fresh process, like the allocator's figures: after the reference runs above the heap's
+    # layout changes a warm run's time by up to 40 % (measured)
+    cmd = [sys.executable, __file__, "--frontier-only"] + (["--quick"] if args.quick else [])
+    fresh = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+    report["frontier"], report["frontier_converged"] = fresh["rows"], tuple(fresh["converged"])
     report["allocator"] = allocator_effect_fresh(args.quick)
     report["frontier_load"] = os.getloadavg()[0]
 
@@ -240,6 +249,7 @@ def frontier_section(report) -> list[str]:
     y_conv, m_conv = report["frontier_converged"]
     out = ["", "## Accuracy against time: the chain and the continuous beam (Fig. 1)", "",
            "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`) with its summary (peaks, validity), warm, "
+           "in a fresh process (after the reference runs the heap's layout changes a run's time by up to 40 %), "
            "CPU time of the process (less sensitive to other jobs than wall time), best of N, in one run. Error of "
            f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
            f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
