@@ -154,9 +154,9 @@ def main() -> None:
     specs = {m: sw.parse_spec(grid_spec(args.rows, m)) for m in MODELS}
     for m, spec in specs.items():
         sw.sweep(sw.parse_spec(grid_spec(4, m)), workers=0)  # warm caches (modal tables)
-        wall, cpu, df = cpu_timed(lambda: sw.sweep(spec, workers=0))
+        wall, cpu, df = min((cpu_timed(lambda: sw.sweep(spec, workers=0)) for _ in range(3)), key=lambda r: r[1])
         assert (df["status"] == "ok").all()
-        res.setdefault("in-process, scenarios per CPU-second (1 core)", {})[m] = f"{spec.n_rows / cpu:.0f}"
+        res.setdefault("in-process, scenarios per CPU-second (1 core, best of 3)", {})[m] = f"{spec.n_rows / cpu:.0f}"
         res.setdefault("in-process, CPU ms per scenario", {})[m] = f"{cpu / spec.n_rows * 1e3:.1f}"
         res.setdefault("rows bit for bit equal to one-by-one simulate() (first 8 checked)", {})[m] = \
             str(identical_to_simulate(spec, df, 8))
