@@ -53,26 +53,14 @@ def augmented_matrices(tb, n, inp, zeta):
     return A
 
 
-def distinct_runs(*columns) -> tuple[np.ndarray, np.ndarray]:
-    """Rows where any column changes from the row before: (first row of each run, run index of every row).
-
-    Identical consecutive rows (a held length under constant spin) give identical coefficients, so
-    they are computed once and gathered.
-    """
-    key = np.column_stack([np.reshape(c, (len(c), -1)) for c in columns])
-    new = np.ones(len(key), bool)
-    new[1:] = np.any(key[1:] != key[:-1], axis=1)
-    return np.flatnonzero(new), np.cumsum(new) - 1
-
-
 def settled_runs(h: np.ndarray, steady: int) -> tuple[np.ndarray, np.ndarray]:
-    """``distinct_runs`` of steps whose coefficients are known to be constant from step ``steady``
-    on (every input settled: ``ScenarioInputs.steady_from``), where identical steps are those of the
-    same length; the steps before are each their own."""
-    if steady >= len(h):
-        return np.arange(len(h)), np.arange(len(h))
-    first, run = distinct_runs(h[steady:])
-    return np.concatenate([np.arange(steady), steady + first]), np.concatenate([np.arange(steady), steady + run])
+    """(first step of each run of identical steps, run index of every step), for steps whose
+    coefficients are constant from step ``steady`` on (every input settled:
+    ``ScenarioInputs.steady_from``): there consecutive steps of the same length are identical and
+    computed once; the steps before are each their own."""
+    new = np.ones(len(h), bool)
+    new[steady + 1 :] = h[steady + 1 :] != h[steady:-1]
+    return np.flatnonzero(new), np.cumsum(new) - 1
 
 
 _SINGLE_THREAD_MULADDS = 1 << 18

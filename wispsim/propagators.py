@@ -109,8 +109,9 @@ class SmoothPropagators:
             kept += [(a[p], b[p], COEFFICIENTS_FROM_NODES @ at_nodes[p]) for p in np.flatnonzero(ok)]
             mid = (a[~ok] + b[~ok]) // 2
             a, b = np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
-        order = np.argsort(np.concatenate(direct or [np.zeros(0, int)]), kind="stable")
-        self.direct = np.concatenate(direct or [np.zeros(0, int)])[order]  # steps exponentiated one by one
+        steps = np.concatenate(direct or [np.zeros(0, int)])
+        order = np.argsort(steps, kind="stable")
+        self.direct = steps[order]  # steps exponentiated one by one
         self.direct_E = np.concatenate(direct_E)[order] if direct_E else np.zeros((0,) + (self.shape or (0, 0)))
         self.starts = np.array([k[0] for k in kept], int)
         self.ends = np.array([k[1] for k in kept], int)
