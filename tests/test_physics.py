@@ -2,6 +2,7 @@
 (tests/truths/continuum.py), conservation laws and the paper's qualitative findings."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -87,6 +88,63 @@ def test_spinning_frequencies_match_rotating_continuum():
     assert flap[0] > 1.1 * nonrot[0]  # the check is not trivial: stiffening is large here
     assert np.allclose(lag**2, flap**2 - spin**2, rtol=1e-8)
 
+
+
+def _chain_eigenvalues(n, L, EJ, w, wd, d):
+    """Eigenvalues of the exact chain linearised about the straight configuration (the truth's J_u,
+    J_udot) under the spin w, its rate wd and the offset d, held."""
+    ch = ec.ChainParams(n, L, RHO, EI, EJ)
+    inputs = ec.Inputs(lambda t: w, lambda t: wd, lambda t: d, lambda t: 0.0, lambda t: 0.0)
+    Ju, Jv, _ = ec.linearize(ch, 0.0, inputs)
+    return np.linalg.eigvals(np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [Ju, Jv]]))
+
+
+def _table_scenario(L, EJ, w0, wd, r):
+    """A fixed chain under a spin table of rows on one line (PCHIP reproduces it: omega(0) = w0,
+    omega_dot(0) = wd)."""
+    t = [0.0, 10.0, 20.0]
+    return wispsim.Scenario.from_dict({
+        "boom": {"EI_Nm2": EI, "EJ_Nm2": EJ, "mass_per_length_kg_m": RHO},
+        "chain": {"link_length_m": L, "modes": 2, "exit_offset_m": r},
+        "spin": {"kind": "table", "table_t_s": t, "table_omega_rad_s": [[float(v) for v in w0 + ti * wd] for ti in t]},
+        "deployment": {"operation": "fixed", "initial_length_m": 4 * L, "hold_s": 20.0}})
+
+
+def test_chain_modes_at_a_length_are_the_exact_chains_linearised_at_t0():
+    """The chain's frequencies at a given outside length: the stage of that length, the non-rotating
+    frequencies of both planes (the truth's chain), the spinning ones from the truth's linearisation
+    under omega and omega_dot at t = 0 of a spin table that changes (all three components), and a
+    mode driven unstable by a spin about the boom between the planes' frequencies reported as 0."""
+    L, EJ, r = 40.0, 2 * EI, 0.3
+    Os = ec.chain_frequencies(ec.ChainParams(3, L, RHO, EI, EJ))[0][0]
+    w0, wd = np.array([0.3, -0.2, 0.4]) * Os, np.array([0.2, 0.3, 0.5]) * Os / 100
+    sc = _table_scenario(L, EJ, w0, wd, r)
+    for n, length in ((1, 1.5 * L), (3, 3.4 * L)):
+        f = spinning_frequencies(sc, length)
+        Ox, _, Oy, _ = ec.chain_frequencies(ec.ChainParams(n, L, RHO, EI, EJ))
+        lam = _chain_eigenvalues(n, L, EJ, w0, wd, r + length - n * L)
+        assert f["n"] == n
+        assert np.allclose(f["nonrotating"], np.sort(np.concatenate([Ox, Oy])), rtol=1e-13, atol=0)  # 4e-14
+        # measured 1.5e-10 (the truth's central differences); omega at 1 s instead of 0 moves them 5e-4
+        assert np.allclose(f["spinning"], np.sort(np.abs(lam.imag[lam.imag > 0])), rtol=5e-10, atol=0)
+    EJ = 4 * EI
+    Ox = ec.chain_frequencies(ec.ChainParams(3, L, RHO, EI, EJ))[0]
+    w = np.array([0.0, 0.0, 1.5 * Ox[0]])
+    lam = _chain_eigenvalues(3, L, EJ, w, np.zeros(3), r + L)
+    stable = np.sort(lam.imag[lam.imag > 1e-9])
+    assert len(stable) == 5  # one pair of real eigenvalues: the check is not trivial
+    f = spinning_frequencies(_table_scenario(L, EJ, w, np.zeros(3), r), 4 * L)
+    assert f["spinning"][0] == 0 and np.allclose(f["spinning"][1:], stable, rtol=2e-10, atol=0)  # 7e-11
+
+
+def test_chain_modes_are_asked_for_at_lengths_from_one_link_to_2000_m():
+    L = 500.0
+    sc = _table_scenario(L, EI, np.array([0.01, 0.0, 0.0]), np.zeros(3), 0.0)
+    assert spinning_frequencies(sc, L)["n"] == 1 and spinning_frequencies(sc, 2000.0)["n"] == 3
+    for length in (450.0, 2000.5, math.nan):
+        with pytest.raises(ValueError, match="^" + re.escape(f"--length: value {length!r} m is out of range "
+                                                             "(allowed 500 m <= length <= 2000 m)") + "$"):
+            spinning_frequencies(sc, length)
 
 # --- 4. Fig. 4 against the continuum theory ----------------------------------------------------
 @pytest.fixture(scope="module")
