@@ -32,17 +32,20 @@ class DeploymentError(ValueError):
         super().__init__(message)
 
 
+# Integer powers of arrays as products: numpy's ``x ** 3`` and ``x ** 4`` call pow() per element
+# (7x the time of the products; the paper profile is evaluated at every step and output).
 def _paper_distance(t, v, T, offset, retract):
     """Distance covered by time t: closed-form integral of Eq. 34 / Eq. 35."""
     tau0, tau = offset, offset + t
     if retract:
-        return v * (t - ((T - tau0) ** 4 - (T - tau) ** 4) / (4 * T**3))
-    return v * (t - (tau**4 - tau0**4) / (4 * T**3))
+        u0, u = T - tau0, T - tau
+        return v * (t - ((u0 * u0) ** 2 - (u * u) ** 2) / (4 * T**3))
+    return v * (t - ((tau * tau) ** 2 - (tau0 * tau0) ** 2) / (4 * T**3))
 
 
 def _paper_speed(t, v, T, offset, retract):
-    tau = offset + t
-    return v * (1 - ((T - tau) / T) ** 3) if retract else v * (1 - (tau / T) ** 3)
+    u = ((T - (offset + t)) if retract else (offset + t)) / T
+    return v * (1 - u * u * u)
 
 
 def _paper_accel(t, v, T, offset, retract):

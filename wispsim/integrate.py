@@ -134,7 +134,9 @@ def expm_batch(X: np.ndarray) -> np.ndarray:
 def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step) -> np.ndarray:
     """Sorted step nodes: output times, breakpoints, and equal subdivisions of each gap so that no
     step exceeds max_step (a number, or one per gap of the output times and breakpoints)."""
-    nodes = np.unique(np.concatenate([t_out, breaks[(breaks > t_out[0]) & (breaks < t_out[-1])]]))
+    inside = breaks[(breaks > t_out[0]) & (breaks < t_out[-1])]
+    # np.unique sorts: skipped for the usual increasing grid with no breakpoint to merge in
+    nodes = t_out if len(inside) == 0 and np.all(t_out[1:] > t_out[:-1]) else np.unique(np.concatenate([t_out, inside]))
     gaps = np.diff(nodes)
     pieces = np.maximum(1, np.ceil(gaps / max_step - 1e-9).astype(int))
     if pieces.max() == 1:
@@ -231,6 +233,28 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return np.concatenate([s0[None, :], inner])
 
 
+def propagate_repeated(E: np.ndarray, s0: np.ndarray, count: int) -> np.ndarray:
+    """States s_1 .. s_count of s_{k+1} = E s_k for one propagator E repeated (the steps after every
+    input settles): the powers E^1 .. E^B by doubling (log2 B products), then one serial step per
+    block of B."""
+    B = PROPAGATION_BLOCK
+    n = len(s0)
+    P = np.empty((B, n, n))
+    P[0] = E
+    m = 1
+    while m < B:
+        k = min(m, B - m)
+        np.matmul(P[:k], P[m - 1], out=P[m : m + k])  # E^(i+1) E^m = E^(m+i+1)
+        m += k
+    nb = -(-count // B)
+    starts = np.empty((nb, n))
+    s = s0
+    for b in range(nb):
+        starts[b] = s
+        s = P[-1] @ s
+    return (P @ starts.T).transpose(2, 0, 1).reshape(nb * B, n)[:count]
+
+
 def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):
     """The fast path's states at the output times t_out (a subset of the step nodes), in windows of
     ``chunk_points`` outputs (one window for None): yields (progress 0..1, times, states there).
@@ -247,9 +271,15 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
         if i1 > i0:
-            lo = run[i0]
-            E = propagators(lo, run[i1 - 1] + 1)[run[i0:i1] - lo]
-            states = propagate(E if compose is None else compose(E, i0, i1), s)
+            lo, last = run[i0], run[i1 - 1]
+            # a run of one repeated step at the end (every input settled; no switch there) by powers
+            tail = i1 - max(i0, int(np.searchsorted(run, last)))
+            tail = tail if tail >= 2 * PROPAGATION_BLOCK else 0
+            E = propagators(lo, last + 1)
+            head = E[run[i0 : i1 - tail] - lo]
+            states = propagate(head if compose is None else compose(head, i0, i1 - tail), s)
+            if tail:
+                states = np.concatenate([states, propagate_repeated(E[last - lo], states[-1], tail)])
         else:
             states = s[None, :]
         if not np.all(np.isfinite(states)):
