@@ -136,7 +136,8 @@ def step_nodes(t_out: np.ndarray, breaks: np.ndarray, max_step) -> np.ndarray:
     step exceeds max_step (a number, or one per gap of the output times and breakpoints)."""
     inside = breaks[(breaks > t_out[0]) & (breaks < t_out[-1])]
     # np.unique sorts: skipped for the usual increasing grid with no breakpoint to merge in
-    nodes = t_out if len(inside) == 0 and np.all(t_out[1:] > t_out[:-1]) else np.unique(np.concatenate([t_out, inside]))
+    increasing = len(inside) == 0 and np.all(t_out[1:] > t_out[:-1])
+    nodes = t_out if increasing else np.unique(np.concatenate([t_out, inside]))
     gaps = np.diff(nodes)
     pieces = np.maximum(1, np.ceil(gaps / max_step - 1e-9).astype(int))
     if pieces.max() == 1:

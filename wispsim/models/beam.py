@@ -50,18 +50,13 @@ class Prepared:
         self.zeta = inputs.zeta
         self.t_out = inputs.t_out
         self.breaks = inputs.breakpoints
-        at_1m = modal_frequencies(self.mats, self.EI, self.EJ, self.rho, np.ones(1))
-        self.omega_hat, self.omega_first = float(at_1m.max()), float(at_1m.min())
+        self.omega_hat, self.omega_first = _frequency_range_at_1m(self.nu, self.EI, self.EJ, self.rho)
         self.max_step = min(FAST_MAX_STEP_S, self.base.input_timescale() / STEPS_PER_TIMESCALE)
         self.max_phase = MAX_PHASE_PER_STEP_RAD
         self.phi_samples, self.dphi_samples = _samples(self.nu)
         self.active = inputs.moving_coordinates(self.nu)
-        a = np.concatenate([self.active, self.nu + self.active, [2 * self.nu]])
-        self.all_terms = system_terms(self.mats, self.r, self.EI, self.EJ, self.rho, self.zeta)
-        terms = self.all_terms[:, self.active][:, :, a]
-        self.used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))  # terms that act on the active coordinates
-        self.terms = terms[self.used].reshape(len(self.used), terms.shape[1] * terms.shape[2])
-        self.terms_by_row = terms[self.used].transpose(0, 2, 1).reshape(len(self.used) * terms.shape[2], terms.shape[1])
+        self.used, self.terms = _active_terms(self.nu, self.r, self.EI, self.EJ, self.rho,
+                                              tuple(np.ravel(self.zeta)), tuple(self.active))
 
     def coefficient_timescale(self, t) -> np.ndarray:
         """Time over which Eq. B5's coefficients change shape at t: the inputs' timescale, and
@@ -117,8 +112,7 @@ class Prepared:
         act = self.active
         z = np.concatenate([q[:, act], qd[:, act], np.ones((len(q), 1))], axis=1)
         qdd = np.zeros_like(q)
-        # sum_c s_c R_c z as one product: (s outer z) against the stacked R_c
-        qdd[:, act] = small_matmul((scalars[:, :, None] * z[:, None, :]).reshape(len(q), -1), self.terms_by_row)
+        qdd[:, act] = np.einsum("naj,nj->na", self.rows(scalars), z)
         return qdd
 
     def initial_state(self) -> np.ndarray:
@@ -237,6 +231,29 @@ def _largest_square_sum(dx, dy, rows: int) -> np.ndarray:
     dy *= dy
     dx += dy
     return dx.max(axis=0)
+
+
+# Cached: the scenarios of a sweep share them.
+@lru_cache(maxsize=64)
+def _frequency_range_at_1m(nu: int, EI: float, EJ: float, rho: float) -> tuple[float, float]:
+    """The fastest and the slowest kept mode's frequency at l = 1 m (Omega scales as 1 / l^2)."""
+    at_1m = modal_frequencies(matrices(nu), EI, EJ, rho, np.ones(1))
+    return float(at_1m.max()), float(at_1m.min())
+
+
+@lru_cache(maxsize=64)
+def _active_terms(nu: int, r: float, EI: float, EJ: float, rho: float, zeta: tuple, active: tuple):
+    """The constant matrices of Eq. B5's affine form (``system_terms``) restricted to the active
+    coordinates, less the terms that act on none of them: (used term indices, the terms flattened
+    (u, a (2a + 1))), read-only."""
+    act = np.array(active, int)
+    a = np.concatenate([act, nu + act, [2 * nu]])
+    terms = system_terms(matrices(nu), r, EI, EJ, rho, np.array(zeta))[:, act][:, :, a]
+    used = np.flatnonzero(np.any(terms != 0, axis=(1, 2)))
+    flat = terms[used].reshape(len(used), terms.shape[1] * terms.shape[2])
+    for array in (used, flat):
+        array.flags.writeable = False
+    return used, flat
 
 
 @lru_cache(maxsize=16)
