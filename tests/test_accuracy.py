@@ -1,6 +1,8 @@
 """Fast path (Magnus) against the tight reference path (DOP853, rtol 1e-10): the documented accuracy bar,
 1e-4 of each peak, for every paper preset and for random scenarios."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ SIGNALS = ("tip_x", "tip_y", "root_moment")
 def deviations(scenario):
     fast = wispsim.simulate(scenario)
     ref = wispsim.simulate(scenario, method="reference")
+    assert (fast.method, ref.method) == ("fast", "reference")
     out = {}
     for name in SIGNALS:
         a, b = getattr(fast, name), getattr(ref, name)
@@ -82,6 +85,35 @@ def test_non_finite_state_stops_with_time_and_stage():
     with pytest.raises(DivergenceError, match=r"t = 50\d(\.\d+)? s \(stage n = \d+\)"):
         list(fast_windows(prep, None))
 
+
+
+def test_a_divergence_names_the_step_where_it_happened_and_that_steps_stage():
+    """The inputs poisoned from within one step on: the message names the end of that step and the
+    stage the step belongs to (from the deployment plan: the stage before a switch at its end, the
+    new one after it), for the first step (ending at the first switch), the step that ends at a
+    switch and the step after it."""
+    from wispsim.integrate import DivergenceError
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models.chain import Prepared, _step_plan, fast_windows
+
+    sc = wispsim.preset("fig1").with_overrides({"deployment.initial_length_m": 4 * 5.0 - 0.01})
+    prep = Prepared(ScenarioInputs(sc))
+    clean, plan = prep.inputs, prep.plan
+    nodes = _step_plan(prep)[0]
+    switch = int(np.searchsorted(nodes, plan.switch_times[3]))
+    assert nodes[switch] == plan.switch_times[3] and nodes[1] == plan.switch_times[0]
+    for step in (0, switch - 1, switch):
+        x = nodes[step] + 0.1 * (nodes[step + 1] - nodes[step])  # before both Gauss points of the step
+
+        def poisoned(t, n, x=x):
+            omega, omega_dot, d, d_dot, d_ddot = clean(t, n)
+            return omega, omega_dot, np.where(t > x, np.nan, d), d_dot, d_ddot
+
+        prep.inputs = poisoned
+        stage = plan.n_initial + int(np.sum(plan.switch_times <= x))
+        message = f"non-finite state at t = {nodes[step + 1]:.6g} s (stage n = {stage})"
+        with pytest.raises(DivergenceError, match="^" + re.escape(message) + "$"):
+            list(fast_windows(prep, 8))
 
 def test_fast_path_with_many_modes_matches_reference():
     """12 modes on a 15 m boom (fastest mode 465 rad/s): the step follows the fastest kept mode."""
