@@ -37,6 +37,10 @@ MAX_PHASE_PER_STEP_RAD = 4.0
 FIRST_MODE_PHASE_PER_STEP_RAD = 1.0
 
 
+STEP_NODES_KEPT = 64
+_STEP_NODES: dict = {}  # Prepared.step_nodes by what they depend on, oldest first
+
+
 class Prepared:
     """A scenario's inputs as the beam's time functions and constant matrices."""
 
@@ -81,7 +85,20 @@ class Prepared:
     def step_nodes(self) -> np.ndarray:
         """Output times, input breakpoints, and subdivisions by the step rule above (the modes'
         frequencies Omega / l^2 taken at the shorter end of each interval's length range; the phase
-        rules only while the length changes), then by the length timescale (``length_limited``)."""
+        rules only while the length changes), then by the length timescale (``length_limited``).
+        Read-only, and shared by the scenarios that differ in nothing these depend on: a sweep's rows
+        or a slider's moves that change only the spin's rate or axis."""
+        key = (tuple(sorted(self.scenario.deployment.items())), self.scenario.data["output"]["dt_s"],
+               tuple(self.breaks), self.max_step, self.max_phase, self.omega_hat, self.omega_first)
+        nodes = _STEP_NODES.get(key)
+        if nodes is None:
+            if len(_STEP_NODES) >= STEP_NODES_KEPT:
+                del _STEP_NODES[next(iter(_STEP_NODES))]
+            nodes = _STEP_NODES[key] = self._new_step_nodes()
+            nodes.flags.writeable = False
+        return nodes
+
+    def _new_step_nodes(self) -> np.ndarray:
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
         ends = self.base.length(nodes)[0]
         shortest = np.minimum(ends[:-1], ends[1:])

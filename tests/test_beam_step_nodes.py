@@ -1,0 +1,57 @@
+"""The beam's step nodes are shared between scenarios (``Prepared.step_nodes``): a scenario must get
+the nodes it would get on its own, whatever was run before it."""
+
+import numpy as np
+import pytest
+
+import wispsim
+from wispsim.inputs import ScenarioInputs
+from wispsim.models import beam
+
+BASE = {"model": "continuum"}
+# each changes something the nodes depend on: the length's history, the output grid, an input's
+# breakpoint or timescale, the modes' frequencies
+VARIANTS = [
+    {"deployment.t_max_s": 2000.0},
+    {"deployment.v_max_m_s": 0.2},
+    {"deployment.initial_length_m": 20.0},
+    {"deployment.final_length_m": 120.0},
+    {"deployment.hold_s": 100.0},
+    {"deployment.operation": "retract", "deployment.initial_length_m": 150.0, "deployment.final_length_m": 15.0},
+    {"deployment.profile": "smooth", "deployment.duration_s": 900.0},
+    {"output.dt_s": 2.0},
+    {"spin.kind": "spinup", "spin.rise_time_s": 200.3},
+    {"spin.kind": "spinup", "spin.rise_time_s": 50.0},
+    {"chain.modes": 6},
+    {"boom.youngs_modulus_Pa": 1.5e11},
+    {"boom.mass_per_length_kg_m": 0.5},
+]
+# pairs that differ in one thing only: with one mode per plane the first mode's rule sets the steps
+PAIRS = [({}, v) for v in VARIANTS] + [({"chain.modes": 2}, {"chain.modes": 2, "boom.EJ_Nm2": 2.0e4})]
+
+
+def _nodes(overrides, fresh):
+    if fresh:
+        beam._STEP_NODES.clear()
+    return beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({**BASE, **overrides}))).step_nodes()
+
+
+@pytest.mark.parametrize("before, overrides", PAIRS, ids=lambda o: ",".join(o) or "fig1")
+def test_nodes_after_another_scenario_are_the_scenarios_own(before, overrides):
+    alone = _nodes(overrides, fresh=True).copy()
+    _nodes(before, fresh=True)
+    after = _nodes(overrides, fresh=False)
+    assert np.array_equal(after, alone)
+    assert not np.array_equal(alone, _nodes(before, fresh=True))  # the change does change the nodes
+
+
+def test_a_change_of_spin_rate_or_axis_reuses_the_nodes():
+    first = _nodes({}, fresh=True)
+    for omega in ([0.03, 0.0, 0.0], [0.01, 0.01, 0.0]):
+        assert _nodes({"spin.omega_rad_s": omega}, fresh=False) is first
+    assert np.array_equal(first, _nodes({"spin.omega_rad_s": [0.01, 0.01, 0.0]}, fresh=True))
+
+
+def test_nodes_are_read_only():
+    with pytest.raises(ValueError):
+        _nodes({}, fresh=True)[0] = 1.0
