@@ -115,6 +115,34 @@ def test_a_divergence_names_the_step_where_it_happened_and_that_steps_stage():
         with pytest.raises(DivergenceError, match="^" + re.escape(message) + "$"):
             list(fast_windows(prep, 8))
 
+
+def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
+    """Along its smooth pieces the fast path interpolates the step propagators from steps that start
+    between two of the run's steps: with 0.5 s steps (the output grid) and pieces long enough to be
+    interpolated, across a spin-up's end and the input breakpoints of an extrusion, each distinct
+    step's propagator is its own Magnus-4 exponential, computed at the step's Gauss points."""
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.integrate import GAUSS, augmented_matrices, exponentials, magnus_exponents
+    from wispsim.models.chain import Prepared, _step_plan, _step_propagators
+
+    sc = wispsim.Scenario.from_dict({
+        "chain": {"link_length_m": 5.0, "modes": 4},
+        "spin": {"kind": "spinup", "omega_rad_s": [0.02, 0.01, 0.03], "rise_time_s": 200.0},
+        "deployment": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 30.0, "profile": "smooth",
+                       "duration_s": 300.0, "hold_s": 0.0},
+        "output": {"dt_s": 0.5}})
+    prep = Prepared(ScenarioInputs(sc))
+    nodes, stage, _ = _step_plan(prep)
+    propagators, run = _step_propagators(prep, nodes, stage)
+    assert len(propagators.starts) > 5  # pieces interpolated: the check is not trivial
+    first = np.flatnonzero(np.diff(run, prepend=-1))
+    t0, h, n = nodes[first], np.diff(nodes)[first], np.tile(stage[first], 2)
+    A = augmented_matrices(prep.moving, n, prep.inputs(np.concatenate([t0 + GAUSS[0] * h, t0 + GAUSS[1] * h]), n),
+                           prep.moving_zeta)
+    own = exponentials(magnus_exponents(A[: len(h)], A[len(h) :], h))
+    off = np.abs(propagators(0, len(first)) - own) / np.abs(own).max(axis=0).clip(1e-300)
+    assert off.max() < 2.5e-14, off.max()  # measured 5.0e-15 (of each entry's largest size)
+
 def test_fast_path_with_many_modes_matches_reference():
     """12 modes on a 15 m boom (fastest mode 465 rad/s): the step follows the fastest kept mode."""
     sc = wispsim.Scenario.from_dict({
