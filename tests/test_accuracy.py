@@ -141,7 +141,9 @@ def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
                            prep.moving_zeta)
     own = exponentials(magnus_exponents(A[: len(h)], A[len(h) :], h))
     off = np.abs(propagators(0, len(first)) - own) / np.abs(own).max(axis=0).clip(1e-300)
-    assert off.max() < 2.5e-14, off.max()  # measured 5.0e-15 (of each entry's largest size)
+    # measured 2.0e-13 of each entry's largest size (pieces of 0.15 of the coefficients' timescale;
+    # 5.0e-15 with 0.1); nodes placed 0.1 % of a piece off give 2.8e-4
+    assert off.max() < 5e-13, off.max()
 
 def test_fast_path_with_many_modes_matches_reference():
     """12 modes on a 15 m boom (fastest mode 465 rad/s): the step follows the fastest kept mode."""

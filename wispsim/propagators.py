@@ -23,10 +23,13 @@ NODE_COST = PIECE_NODES + 2  # exponentials per piece: its nodes and two checks
 MIN_PIECE_STEPS = 2 * NODE_COST
 MAX_PIECE_STEPS = 256
 # A piece lasts at most this share of its coefficients' timescale. For terms in 1 / l (the beam's
-# Omega ~ 1 / l^2) the timescale is l / |l_dot|, the distance to the singularity at l = 0: on Fig. 1
-# pieces of 0.1 of it have a last series term below 1e-12 of each entry's size and interpolate to
-# 5e-13 (0.2: up to 2e-10 at the short lengths, where the checks then halve pieces).
-PIECE_TIMESCALES = 0.1
+# Omega ~ 1 / l^2) the timescale is l / |l_dot|, the distance to the singularity at l = 0. Every
+# step's interpolated propagator against its own exponential, worst entry over its size in the
+# piece (Figs. 1, 2, 5, 8 modes, a 300 s smooth extrusion): 0.15 of it, 5e-12 (1.5e-11 on Fig. 2,
+# as with 0.1); 0.1 costs a third more exponentials on Fig. 1 and puts a fast deployment's first
+# pieces under MIN_PIECE_STEPS (370 of its steps exponentiated one by one, 86 with 0.15); 0.2 has
+# pieces the checks halve.
+PIECE_TIMESCALES = 0.15
 PIECE_TOLERANCE = 1e-11
 
 
