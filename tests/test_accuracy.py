@@ -55,6 +55,17 @@ def test_fast_path_matches_reference_on_random_scenarios(index, scenario):
         assert peak_error <= 1e-4 * peak + 1e-15, (index, signal, peak_error, peak)
 
 
+
+def test_the_reference_path_hands_its_solver_options_to_scipy():
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models.chain import Prepared, reference
+
+    sc = wispsim.Scenario.from_dict({"deployment": {"operation": "fixed", "initial_length_m": 15.0, "hold_s": 5.0}})
+    prep = Prepared(ScenarioInputs(sc))
+    with pytest.raises(ValueError, match="^`method` must be one of"):
+        reference(prep, method="no such method")
+
+
 def test_stream_and_batch_equal_simulate():
     sc = wispsim.preset("fig2")
     full = wispsim.simulate(sc)
