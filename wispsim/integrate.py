@@ -180,7 +180,8 @@ def balancing(X: np.ndarray) -> np.ndarray:
     upper, lower = np.abs(X[:, k, nu + k]), np.abs(X[:, nu + k, k])
     with np.errstate(divide="ignore", invalid="ignore"):
         e = np.round(0.5 * np.log2(lower / upper))
-    return np.where(np.isfinite(e), np.ldexp(1.0, np.clip(np.nan_to_num(e), -500, 500).astype(int)), 1.0)
+    e[~np.isfinite(e)] = 0.0  # a zero entry (an oscillator at rest, a constant coordinate): left as it is
+    return np.ldexp(1.0, np.clip(e, -500, 500).astype(int))
 
 
 EXPM_CHUNK = 512  # matrices per expm_batch call: its nine work arrays then stay in a core's L2 cache

@@ -77,6 +77,12 @@ COEFFICIENTS_FROM_NODES = np.linalg.inv(chebyshev(NODES_U))
 CHECKS_FROM_NODES = chebyshev(CHECKS_U) @ COEFFICIENTS_FROM_NODES
 
 
+def _ranges(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The integers a_i .. b_i - 1 of every range, concatenated."""
+    n = b - a
+    return np.repeat(a - np.cumsum(n) + n, n) + np.arange(n.sum())
+
+
 class SmoothPropagators:
     """The propagators of steps 0..N-1 (start times t0, lengths h, the coefficients' timescale in
     s, per step), where ``exponents(position)`` gives the Magnus exponents of steps at (fractional)
@@ -89,11 +95,11 @@ class SmoothPropagators:
         N = len(h)
         starts = smooth_pieces(t0, h, cut, timescale)
         a, b = starts, np.append(starts[1:], N)[: len(starts)]
-        direct, direct_E, kept = [], [], []
+        direct, direct_E, kept_a, kept_b, kept_coef = [], [], [], [], []
         self.shape = None  # of one propagator
         while len(a):
             short = b - a < MIN_PIECE_STEPS
-            steps = np.concatenate([np.arange(i, j) for i, j in zip(a[short], b[short])] or [np.zeros(0, int)])
+            steps = _ranges(a[short], b[short])
             a, b = a[~short], b[~short]
             span = (b - a - 1)[:, None] / 2.0
             u = np.concatenate([NODES_U, CHECKS_U])
@@ -109,16 +115,18 @@ class SmoothPropagators:
             size += 1e-12 * size.max(axis=1, keepdims=True)
             off = np.abs(CHECKS_FROM_NODES @ at_nodes - at_checks)
             ok = np.all(off <= PIECE_TOLERANCE * size[:, None, :], axis=(1, 2))
-            kept += [(a[p], b[p], COEFFICIENTS_FROM_NODES @ at_nodes[p]) for p in np.flatnonzero(ok)]
+            kept_a.append(a[ok])
+            kept_b.append(b[ok])
+            kept_coef.append(COEFFICIENTS_FROM_NODES @ at_nodes[ok])
             mid = (a[~ok] + b[~ok]) // 2
             a, b = np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
         steps = np.concatenate(direct or [np.zeros(0, int)])
         order = np.argsort(steps, kind="stable")
         self.direct = steps[order]  # steps exponentiated one by one
         self.direct_E = np.concatenate(direct_E)[order] if direct_E else np.zeros((0,) + (self.shape or (0, 0)))
-        self.starts = np.array([k[0] for k in kept], int)
-        self.ends = np.array([k[1] for k in kept], int)
-        self.coef = np.stack([k[2] for k in kept]) if kept else np.zeros((0, PIECE_NODES, 0))
+        self.starts = np.concatenate(kept_a or [np.zeros(0, int)])
+        self.ends = np.concatenate(kept_b or [np.zeros(0, int)])
+        self.coef = np.concatenate(kept_coef) if kept_coef else np.zeros((0, PIECE_NODES, 0))
 
     def __call__(self, lo: int, hi: int) -> np.ndarray:
         """The propagators of steps lo..hi-1: the exponentiated ones on the step-by-step pieces, from
