@@ -25,11 +25,10 @@ MAX_PIECE_STEPS = 256
 # A piece lasts at most this share of its coefficients' timescale. For terms in 1 / l (the beam's
 # Omega ~ 1 / l^2) the timescale is l / |l_dot|, the distance to the singularity at l = 0. Every
 # step's interpolated propagator against its own exponential, worst entry over its size in the
-# piece (benchmarks/propagator_interpolation.py: Figs. 1, 2, 5, 8 modes, a 300 s smooth extrusion):
-# 0.15 of it, 5e-12 (1.5e-11 on Fig. 2,
-# as with 0.1); 0.1 costs a third more exponentials on Fig. 1 and puts a fast deployment's first
-# pieces under MIN_PIECE_STEPS (370 of its steps exponentiated one by one, 86 with 0.15); 0.2 has
-# pieces the checks halve.
+# piece (benchmarks/propagator_interpolation.py: Figs. 1, 2, 5, 8 modes, a 300 s smooth
+# extrusion): 0.15 of it, 5e-12 (1.5e-11 on Fig. 2, as with 0.1); 0.1 costs a third more
+# exponentials on Fig. 1 and puts a fast deployment's first pieces under MIN_PIECE_STEPS (370 of
+# its steps exponentiated one by one, 86 with 0.15); 0.2 has pieces the checks halve.
 PIECE_TIMESCALES = 0.15
 PIECE_TOLERANCE = 1e-11
 
