@@ -17,6 +17,7 @@ What is checked, and against what:
 from __future__ import annotations
 
 import math
+import re
 import time
 from fractions import Fraction
 
@@ -515,6 +516,26 @@ def test_radau_path_follows_the_exact_chain():
     assert np.max(np.abs(Y[:, : 2 * n] - U)) < 1e-7 * np.max(np.abs(U))  # measured 1.1e-10
     assert np.max(np.abs(Y[:, 2 * n :] - Ud)) < 1e-7 * np.max(np.abs(Ud))  # 2.2e-9
 
+
+
+def test_a_solver_that_gives_up_names_the_stage_the_segment_and_its_reason():
+    """A scipy method that gives up (the right-hand side made NaN from some time on) raises a
+    NonlinearError with the stage, the segment and scipy's reason, whether it stops before the
+    segment's first output time (it raised an IndexError) or after some."""
+    n, L, omega, T, sc, y0 = _deflected_chain()
+    t = np.linspace(0.0, 0.5 * T, 11)
+    message = (f"nonlinear integration failed in stage n = {n} (0..{t[-1]:.6g} s): "
+               "Required step size is less than spacing between numbers.")
+    for x in (0.03 * T, 0.3 * T):
+        m = Model(sc, method="DOP853", rtol=1e-8)
+        clean = m.deriv
+
+        def poisoned(tt, y, n, x=x):
+            return clean(tt, y, n) if tt <= x and np.all(np.isfinite(y)) else np.full_like(y, np.nan)
+
+        m.deriv = poisoned
+        with pytest.raises(NonlinearError, match="^" + re.escape(message) + "$"):
+            m.propagate(y0, n, t)
 
 def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_frequencies():
     """simulate_stream of the nonlinear chain: one window, the whole run; its spinning frequencies are

@@ -799,8 +799,8 @@ class Model:
             ev = np.append(ev, b)
         sol = solve_ivp(self.deriv, (a, b), y, method=self.method, t_eval=ev, args=(n,), rtol=self.rtol,
                         atol=self._atol(n), **kw)
-        if not sol.success:
-            raise NonlinearError(f"nonlinear integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+        if not sol.success:  # sol.t holds only the output times reached (none, if it gave up before the first)
+            raise NonlinearError(f"nonlinear integration failed in stage n = {n} ({a:.6g}..{b:.6g} s): {sol.message}")
         for k, j in enumerate(inner):
             states[j] = sol.y[:, k]
         return sol.y[:, -1]
