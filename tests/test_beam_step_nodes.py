@@ -32,7 +32,7 @@ PAIRS = [({}, v) for v in VARIANTS] + [({"chain.modes": 2}, {"chain.modes": 2, "
 
 def _nodes(overrides, fresh):
     if fresh:
-        beam._STEP_NODES.clear()
+        beam.forget_step_nodes()
     return beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({**BASE, **overrides}))).step_nodes()
 
 

@@ -41,6 +41,11 @@ STEP_NODES_KEPT = 64
 _STEP_NODES: dict = {}  # Prepared.step_nodes by what they depend on, oldest first
 
 
+def forget_step_nodes() -> None:
+    """Drop the shared step nodes (``Prepared.step_nodes``): the next run of any scenario makes its own."""
+    _STEP_NODES.clear()
+
+
 class Prepared:
     """A scenario's inputs as the beam's time functions and constant matrices."""
 
