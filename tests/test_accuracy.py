@@ -14,7 +14,7 @@ SIGNALS = ("tip_x", "tip_y", "root_moment")
 def deviations(scenario):
     fast = wispsim.simulate(scenario)
     ref = wispsim.simulate(scenario, method="reference")
-    assert (fast.method, ref.method) == ("fast", "reference")
+    assert (fast.model, fast.method, ref.model, ref.method) == ("linear", "fast", "linear", "reference")
     out = {}
     for name in SIGNALS:
         a, b = getattr(fast, name), getattr(ref, name)
@@ -64,6 +64,8 @@ def test_the_reference_path_hands_its_solver_options_to_scipy():
     prep = Prepared(ScenarioInputs(sc))
     with pytest.raises(ValueError, match="^`method` must be one of"):
         reference(prep, method="no such method")
+    with pytest.raises(ValueError, match="^method must be 'fast' or 'reference', not 'dop853'$"):
+        wispsim.simulate(sc, method="dop853")
 
 
 def test_stream_and_batch_equal_simulate():
