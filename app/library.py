@@ -116,8 +116,11 @@ class LibraryView:
                 if revision != self._revision:
                     doc.add_next_tick_callback(refresh_in_session)
 
-        task = asyncio.ensure_future(poll())
-        doc.on_session_destroyed(lambda _ctx: task.cancel())
+        def start():
+            task = asyncio.ensure_future(poll())
+            doc.on_session_destroyed(lambda _ctx: task.cancel())
+
+        doc.add_next_tick_callback(start)  # on the event loop: the tab is built in a worker thread (main.py)
 
     def _say(self, text, kind="success"):
         self.status.object, self.status.alert_type, self.status.visible = html.escape(text), kind, bool(text)

@@ -8,6 +8,7 @@ plots, 3D view, files, URL and library around it.
 
 from __future__ import annotations
 
+import functools
 import html
 import io
 import logging
@@ -19,7 +20,6 @@ import urllib.parse
 import panel as pn
 import panel.io.resources as panel_resources
 import param
-from panel.io.state import set_curdoc
 
 HERE = pathlib.Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported by a test)
@@ -34,6 +34,7 @@ import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState, runs_in_flight  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
+from offloop import idle_event, off_loop  # noqa: E402
 import heap  # noqa: E402 - after the imports: freezes what they made (heap.py)
 import panel_patches  # noqa: E402,F401
 import gil  # noqa: E402,F401
@@ -43,7 +44,7 @@ log = logging.getLogger("wispsim.app")
 # the template's design set globally too: otherwise Panel 1.9.4 renders components without the
 # design's base stylesheet and attaches it on each one's first update, a page-wide style
 # recalculation that made the first slider move after opening the page ~1 s slower
-pn.extension("tabulator", notifications=False, design="native")
+pn.extension("tabulator", notifications=False, design="native", apply_signatures=False)
 # Panel 1.9.4 sends MathJax (1.8 MB of script to download and compile at every page open) to any
 # page with an HTML pane; these panes never typeset maths (their ``disable_math`` is on)
 panel_resources._panel_use_mathjax = lambda roots: False
@@ -354,10 +355,11 @@ def _own_scroll(tab):
 
 # Bokeh builds a session's models on the server's event loop, in one go: meanwhile every other
 # session of the server waits (benchmarks/bench_dashboard.py measures how long). So a page is built
-# in parts, and the loop answers others in between.
+# in parts, each made in a worker thread while the loop answers the others (offloop.py).
+
 
 def _in_turns(steps, below_the_fold=()):
-    """Run ``steps`` one per turn of the server's event loop right after the session's first part,
+    """Run ``steps``, one per session callback (each made off the loop: offloop.py), right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
     the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser has
@@ -382,12 +384,11 @@ def _in_turns(steps, below_the_fold=()):
         else:
             doc.add_next_tick_callback(next_step)
 
-    def next_step():
+    async def next_step():
         if later["on"] and runs_in_flight() and time.monotonic() - later["since"] < BELOW_THE_FOLD_MAX_WAIT_S:
             schedule()
             return
-        with set_curdoc(doc):
-            pending.pop(0)()
+        await off_loop(doc, pending.pop(0))
         later["since"] = time.monotonic()
         if pending:
             schedule()
@@ -411,8 +412,17 @@ def _build_on_first_view(tabs: pn.Tabs, builders: dict):
 
     def on_active(event):
         build = builders.pop(event.new, None)
-        if build is not None:
-            tabs[event.new].objects = [build()]
+        if build is None:
+            return
+
+        def fill(tab=tabs[event.new]):
+            tab.objects = [build()]
+
+        doc = pn.state.curdoc
+        if doc is None or doc.session_context is None:
+            fill()
+        else:  # a large part: built off the loop like the page's parts
+            doc.add_next_tick_callback(functools.partial(off_loop, doc, fill))
 
     tabs.param.watch(on_active, "active")
 
@@ -434,6 +444,26 @@ def _query_from_request() -> dict:
 
 
 def create_app():
+    """The page: the template, answered at once; its contents built in parts (``_in_turns``)."""
+    sidebar = pn.Column(sizing_mode="stretch_width", margin=0)
+    main = pn.Column(sizing_mode="stretch_width", margin=0)
+    template = OfflineTemplate(
+        title="wispsim — boom extrusion & retraction from a spinning spacecraft",
+        logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
+        sidebar_width=360, raw_css=[CSS],
+        # no header spinner: Panel turns every session's on for any session's callback, and the
+        # updates of 20 spinners per event took a quarter of the server's time in the load test
+        busy_indicator=None,
+        # one root per area: Bokeh re-walks every model of the document for each root it adds
+        sidebar=[sidebar],
+        main=[main],
+        header=[_signed_in(pn.state.user)] if pn.state.user else [],
+    )
+    _in_turns([lambda: _contents(template, sidebar, main)])
+    return template
+
+
+def _contents(template, sidebar, main):
     state = AppState()
     state.publish = pn.io.hold
     query = _query_from_request()
@@ -612,28 +642,11 @@ def create_app():
 
     _build_on_first_view(tabs, {1: library_tab, 2: lambda: _sweep_tab(state, select_single_run)})
 
-    sidebar = pn.Column(controls.top(), sizing_mode="stretch_width", margin=0)
-    main = pn.Column(banner, sizing_mode="stretch_width", margin=0)
-    template = OfflineTemplate(
-        title="wispsim — boom extrusion & retraction from a spinning spacecraft",
-        logo=f"{STATIC}/logo.svg", favicon=f"{STATIC}/logo.svg", header_background="#1b3a5c",
-        sidebar_width=360, raw_css=[CSS],
-        # no header spinner: Panel turns every session's on for any session's callback, and the
-        # updates of 20 spinners per event took a quarter of the server's time in the load test
-        busy_indicator=None,
-        # one root per area: Bokeh re-walks every model of the document for each root it adds
-        sidebar=[sidebar],
-        main=[main],
-        header=[_signed_in(pn.state.user)] if pn.state.user else [],
-    )
+    sidebar.extend([controls.top(), controls.card("spin")])  # a bokeh.client session finds ω1
+    main.extend([banner, tabs])  # and the summary in the pulled page
 
-    def spin_card_and_tabs():  # first: a bokeh.client session finds ω1 and the summary in the pulled page
-        sidebar.append(controls.card("spin"))
-        main.append(tabs)
-
-    # the page in parts, one per turn of the event loop (the template's own part is the largest)
+    # the rest of the page in parts, one per turn of the event loop
     _in_turns([
-        spin_card_and_tabs,
         add_plots,
         add_view3d,
     ], below_the_fold=[
@@ -645,6 +658,7 @@ def create_app():
         heap.page_built,
     ])
     if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+        state.ready = idle_event(pn.state.curdoc).wait
         heap.session_opened()
         pn.state.on_session_destroyed(heap.session_closed)
     on_message()
@@ -652,7 +666,6 @@ def create_app():
     if not pristine:
         pn.state.onload(state.run)  # a linked scenario may be long: stream it after the page is up
     template.wispsim_state = state  # for tests / debugging
-    return template
 
 
 create_app().servable(title="wispsim")

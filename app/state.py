@@ -209,6 +209,10 @@ def _recorded(key, it):
     _preset_results[key] = concat_results(parts) if len(parts) > 1 else parts[0]
 
 
+async def _no_wait():
+    pass
+
+
 def describe_error(exc: ScenarioError) -> str:
     return "; ".join(f"{f}: {m}" for f, m in exc.errors)
 
@@ -331,6 +335,10 @@ class AppState(param.Parameterized):
         # changes they make in the views go to the browser as one message (each message costs the
         # server a walk over every model of the page)
         self.publish = contextlib.nullcontext
+        # awaited before each publication from a coroutine: the UI holds them while a part of the
+        # session's page is being built in a worker thread (main.py), which no other change to the
+        # session's document may meet
+        self.ready = _no_wait
         self._suspend = 0
         self._base: dict = Scenario.from_dict(wispsim.PRESETS["fig1"]).to_dict()
         self._loaded_ui: dict = {}
@@ -455,8 +463,14 @@ class AppState(param.Parameterized):
         finally:
             _runs_in_flight -= 1
 
-    async def _run(self):
+    @contextlib.asynccontextmanager
+    async def _publishing(self):
+        await self.ready()
         with self.publish():
+            yield
+
+    async def _run(self):
+        async with self._publishing():
             begun = self._begin()
         if begun is None:
             return
@@ -470,14 +484,14 @@ class AppState(param.Parameterized):
                     return
                 if ended:
                     break
-                with self.publish():
+                async with self._publishing():
                     self.chunk = (gen, run.take(), run.progress)
                     self.progress = run.progress
                 await asyncio.sleep(0)  # let the loop flush this window to the browser
-            with self.publish():
+            async with self._publishing():
                 self._finish(gen, scn, run)
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
-            with self.publish():
+            async with self._publishing():
                 self._fail(gen, exc)
             return
         await self.update_beam()  # after the chain's numbers are out: the overlay never delays them
@@ -555,10 +569,11 @@ class AppState(param.Parameterized):
         The previous beam curves stay drawn until the new ones replace them."""
         scn, gen = self.scenario, self.generation
         if not self._beam_wanted(scn):
-            self.beam_result = None
+            async with self._publishing():
+                self.beam_result = None
             return
         res = await asyncio.to_thread(self._beam_run, scn)
-        with self.publish():
+        async with self._publishing():
             self._publish_beam(gen, res)
 
     async def check_nonlinear(self):
@@ -569,9 +584,11 @@ class AppState(param.Parameterized):
         try:
             scn = self.scenario.with_overrides({"model": "nonlinear"})
         except ScenarioError as exc:
-            self.nonlinear_message = describe_error(exc)
+            async with self._publishing():
+                self.nonlinear_message = describe_error(exc)
             return
-        self.param.update(nonlinear_running=True, nonlinear_message="running the nonlinear model…")
+        async with self._publishing():
+            self.param.update(nonlinear_running=True, nonlinear_message="running the nonlinear model…")
         try:
             res = await asyncio.get_running_loop().run_in_executor(nonlinear_pool(), wispsim.simulate, scn)
         except BrokenProcessPool:
@@ -589,10 +606,11 @@ class AppState(param.Parameterized):
             if lin:
                 msg += (f" (linear: {lin['peak_root_moment_Nm']:.4g} N·m, "
                         f"{lin['peak_tip_deflection_m']:.4g} m)")
-        if gen != self.generation:
-            self.nonlinear_running = False
-            return
-        self.param.update(nonlinear_result=res, nonlinear_message=msg, nonlinear_running=False)
+        async with self._publishing():
+            if gen != self.generation:
+                self.nonlinear_running = False
+            else:
+                self.param.update(nonlinear_result=res, nonlinear_message=msg, nonlinear_running=False)
 
     # ---- compare -----------------------------------------------------------------------------
     def pin(self):

@@ -1,6 +1,8 @@
 """app/heap.py: a built page's objects are frozen out of the collector, and the cycles closed
-sessions leave are collected once no session is left, or after a number of closed sessions."""
+sessions leave are collected once no session is left, or after a number of closed sessions, at a
+moment when no page is being built (or after waiting a while)."""
 
+import asyncio
 import gc
 import sys
 import weakref
@@ -28,6 +30,7 @@ def _frozen_cycle():
 def fresh(monkeypatch):
     monkeypatch.setattr(heap, "_open", 0)
     monkeypatch.setattr(heap, "_closed_since", 0)
+    monkeypatch.setattr(heap, "_waiting", False)
     yield
     gc.unfreeze()  # leave the test process's collector as it was
     gc.collect()
@@ -67,3 +70,31 @@ def test_without_a_server_session_nothing_is_frozen(fresh):
     del node
     gc.collect()
     assert ref() is None
+
+
+def test_on_the_server_a_due_collection_waits_while_a_page_is_being_built(fresh):
+    async def closed_while_building():
+        heap.session_opened()
+        ref = _frozen_cycle()
+        with heap.building():
+            heap.session_closed(None)  # due: the last session closed
+            await asyncio.sleep(3 * heap.QUIET_POLL_S)
+            kept = ref() is not None
+        await asyncio.sleep(3 * heap.QUIET_POLL_S)  # the poll due before this sleep ends collects
+        return kept, ref() is None
+
+    assert asyncio.run(closed_while_building()) == (True, True)
+
+
+def test_on_the_server_a_due_collection_waits_at_most_quiet_wait_s(fresh, monkeypatch):
+    monkeypatch.setattr(heap, "QUIET_WAIT_S", 2 * heap.QUIET_POLL_S)
+
+    async def closed_while_always_building():
+        heap.session_opened()
+        ref = _frozen_cycle()
+        with heap.building():
+            heap.session_closed(None)
+            await asyncio.sleep(6 * heap.QUIET_POLL_S)
+            return ref() is None
+
+    assert asyncio.run(closed_while_always_building())

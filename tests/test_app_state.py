@@ -179,6 +179,33 @@ def test_bad_upload_gives_a_message_and_the_app_keeps_working(st, data):
     assert st.result is not good and st.scenario.get("spin.omega_rad_s")[1] == pytest.approx(0.5 * math.pi / 180)
 
 
+def test_a_run_publishes_nothing_until_the_ui_is_ready():
+    s = AppState()
+    s.run_sync()
+    before = s.result
+    seen = []
+    s.param.watch(lambda e: seen.append(e.name), ["running", "result", "generation"])
+
+    async def main():
+        ready = asyncio.Event()
+        s.ready = ready.wait  # as while a part of the session's page is being built (main.py)
+        task = asyncio.ensure_future(s.run())
+        s.omega1_deg_s = 2.0  # also through request_run
+        for _ in range(20):
+            await asyncio.sleep(0.01)
+        held = list(seen)
+        ready.set()
+        await task
+        for _ in range(500):
+            if not s.running and s.result is not before:
+                break
+            await asyncio.sleep(0.01)
+        return held
+
+    assert asyncio.run(main()) == []
+    assert s.result is not before and s.scenario.get("spin.omega_rad_s")[0] == pytest.approx(2.0 * math.pi / 180)
+
+
 def test_stale_runs_are_dropped():
     s = AppState()
     s.run_sync()

@@ -1,0 +1,62 @@
+"""Parts of a session's page made in a worker thread, so that the server's event loop answers every
+other session meanwhile (main.py builds each page in parts)."""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextvars
+import threading
+import weakref
+
+import panel as pn
+from panel.io.state import set_curdoc
+
+import heap
+
+# threads of their own: in the pool of asyncio.to_thread, 20 pages opening at once would make the
+# runs' solver steps (state.py) wait for a free thread
+_builders = concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="wispsim-page")
+_idle = weakref.WeakKeyDictionary()  # document -> asyncio.Event, set while no part of its page is being built
+
+
+def idle_event(doc) -> asyncio.Event:
+    if doc not in _idle:
+        _idle[doc] = asyncio.Event()
+        _idle[doc].set()
+    return _idle[doc]
+
+
+async def off_loop(doc, step):
+    """Run ``step`` (a part of the page) in a worker thread, holding the session's document lock
+    (a Bokeh session callback) and its events: the loop meanwhile answers every other session, the
+    GIL passing between the threads every millisecond (gil.py), instead of waiting for the part's
+    models to be made (90-150 ms of CPU each, stretched 2-3x on a loaded machine). Nothing else may
+    change the document meanwhile: the browser's messages wait for the lock, the session's runs
+    for it (``AppState.ready``), and Panel defers to the loop any change made from another thread than the
+    document's; so the thread is made the document's for that time, and counted as connected,
+    which Panel otherwise requires before it changes models directly (the events are held and
+    sent from the loop after the part, as patches if the browser has pulled the page). The held
+    events are released on the loop: Bokeh's current-document stack is global, not per thread."""
+    owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
+    idle = idle_event(doc)
+    idle.clear()
+    doc.hold("combine")
+
+    def work():
+        pn.state._thread_id_[doc] = threading.get_ident()
+        pn.state._connected[doc] = True
+        with set_curdoc(doc):
+            step()
+
+    try:
+        with heap.building():
+            await asyncio.get_running_loop().run_in_executor(_builders, contextvars.copy_context().run, work)
+    finally:
+        pn.state._thread_id_[doc] = owner
+        if connected is None:
+            pn.state._connected.pop(doc, None)
+        else:
+            pn.state._connected[doc] = connected
+        doc.unhold()
+        idle.set()
