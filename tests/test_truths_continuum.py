@@ -159,14 +159,16 @@ def test_quasistatic_euler_load_sign_and_size(hub):
         tip = rho alpha [hub l^4/8 + 11 l^4/120]/EI,  M_root = rho alpha [hub l^2/2 + l^3/3]."""
     alpha = 1e-6
     t = np.linspace(0.0, 30.0, 7)
+    # atol for states of ~1e-7 m: the equilibrium moment is built from the accelerations, and the
+    # default 1e-12 left integration noise of 1.7e-4 in it on one machine (2e-10 with 1e-15)
     r = cm.spinup_response(1.0, 1.0, 1.0, lambda s: alpha * s, lambda s: alpha, t,
-                           zeta=0.6, hub_radius=hub, n_elements=20, n_modes=8)
+                           zeta=0.6, hub_radius=hub, n_elements=20, n_modes=8, atol=1e-15)
     tip = alpha * (hub / 8.0 + 11.0 / 120.0)
     moment = alpha * (hub / 2.0 + 1.0 / 3.0)
     assert r["tip_y"][-1] > 0
-    assert r["tip_y"][-1] == pytest.approx(tip, rel=1e-5)
-    assert r["root_moment_equilibrium"][-1] == pytest.approx(moment, rel=1e-5)
-    assert r["root_moment"][-1] == pytest.approx(moment, rel=2e-3)   # EI y''(0): O(h^2)
+    assert r["tip_y"][-1] == pytest.approx(tip, rel=2e-6)  # measured -8.0e-8 (hub 0), -6.6e-7 (hub 0.5)
+    assert r["root_moment_equilibrium"][-1] == pytest.approx(moment, rel=1e-9)  # measured 3.5e-10, 2.4e-10
+    assert r["root_moment"][-1] == pytest.approx(moment, rel=2e-3)  # EI y''(0), O(h^2): measured 8.4e-5, 9.2e-4
 
 
 def test_moment_identity_and_modal_convergence_dynamic():
