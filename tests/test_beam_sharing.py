@@ -1,5 +1,6 @@
-"""The beam's step nodes are shared between scenarios (``Prepared.step_nodes``): a scenario must get
-the nodes it would get on its own, whatever was run before it."""
+"""What the beam shares between scenarios (its step nodes, ``Prepared.step_nodes``; its constant
+matrices over the moving coordinates, ``_active_terms``): a scenario must get what it would get on
+its own, whatever was run before it."""
 
 import numpy as np
 import pytest
@@ -55,3 +56,29 @@ def test_a_change_of_spin_rate_or_axis_reuses_the_nodes():
 def test_nodes_are_read_only():
     with pytest.raises(ValueError):
         _nodes({}, fresh=True)[0] = 1.0
+
+
+# each changes one of the constant matrices' inputs: damping (one value, per mode), exit offset,
+# stiffness of either plane, mass, which coordinates move (the spin's axis)
+MATRIX_CHANGES = [{"chain.damping_ratio": 0.01}, {"chain.damping_ratio": [0.05, 0.05, 0.02, 0.02]},
+                  {"chain.exit_offset_m": 1.0}, {"boom.EI_Nm2": 3.0e4}, {"boom.EJ_Nm2": 3.0e4},
+                  {"boom.mass_per_length_kg_m": 0.5}, {"spin.omega_rad_s": [0.0, 0.0175, 0.0]},
+                  {"spin.omega_rad_s": [0.0175, 0.0, 0.005]}]
+
+
+def _beam(overrides):
+    sc = wispsim.preset("fig2").with_overrides({"model": "continuum", "deployment.hold_s": 0.0,
+                                                "deployment.final_length_m": 40.0, **overrides})
+    return beam.simulate(ScenarioInputs(sc))
+
+
+@pytest.mark.parametrize("overrides", MATRIX_CHANGES, ids=lambda o: ",".join(o))
+def test_a_run_after_another_scenario_is_the_runs_own(overrides):
+    beam._active_terms.cache_clear()
+    alone = _beam(overrides)
+    beam._active_terms.cache_clear()
+    base = _beam({})
+    after = _beam(overrides)
+    for field in ("tip_x", "tip_y", "root_moment"):
+        assert np.array_equal(getattr(after, field), getattr(alone, field)), field
+    assert not np.array_equal(alone.root_moment, base.root_moment)  # the change does change the answer
