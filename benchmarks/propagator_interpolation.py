@@ -16,7 +16,7 @@ import numpy as np
 import wispsim
 from wispsim import propagators as P
 from wispsim.inputs import ScenarioInputs
-from wispsim.integrate import GAUSS, exponentials, magnus_exponents, settled_runs
+from wispsim.integrate import exponentials, settled_runs
 from wispsim.models import beam
 
 CASES = [("fig1", {}), ("fig2", {}), ("fig5", {}), ("fig1", {"chain.modes": 8}),
@@ -28,15 +28,7 @@ def case(name, overrides, timescales):
     nodes = prep.step_nodes()
     h = np.diff(nodes)
     starts, _ = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
-
-    def exponents(position):  # as the beam's fast path
-        k = np.floor(position).astype(int)
-        steps = starts[k]
-        hs = h[steps]
-        t0 = nodes[steps] + (position - k) * hs
-        s = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
-        return magnus_exponents(prep.augmented(s[: len(steps)]), prep.augmented(s[len(steps) :]), hs)
-
+    exponents = beam.step_exponents(prep, nodes, starts)
     t0 = nodes[:-1][starts]
     own = exponentials(exponents(np.arange(len(starts), dtype=float)))
     rows = []

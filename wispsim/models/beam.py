@@ -178,6 +178,19 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     s = np.concatenate([full[act], full[nu + act], [1.0]])
     h = np.diff(nodes)
     starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
+    t0 = nodes[:-1][starts]
+    propagators = SmoothPropagators(step_exponents(prep, nodes, starts), t0, h[starts], np.isin(t0, prep.breaks),
+                                    prep.coefficient_timescale(t0))
+    for progress, times, states in output_windows(t_out, nodes, s, propagators, run, chunk_points):
+        q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
+        q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
+        yield progress, outputs(prep, times, q, qd, "fast")
+
+
+def step_exponents(prep: Prepared, nodes: np.ndarray, starts: np.ndarray):
+    """``exponents(position)`` of ``SmoothPropagators`` for the distinct steps starting at
+    nodes[starts]: the Magnus-4 exponents of Eq. B5 over the active coordinates."""
+    h = np.diff(nodes)
 
     def exponents(position):
         k = np.floor(position).astype(int)
@@ -187,12 +200,7 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
         sc = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
         return magnus_exponents(prep.augmented(sc[: len(steps)]), prep.augmented(sc[len(steps) :]), hs)
 
-    t0 = nodes[:-1][starts]
-    propagators = SmoothPropagators(exponents, t0, h[starts], np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
-    for progress, times, states in output_windows(t_out, nodes, s, propagators, run, chunk_points):
-        q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
-        q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
-        yield progress, outputs(prep, times, q, qd, "fast")
+    return exponents
 
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:
