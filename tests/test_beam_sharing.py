@@ -82,3 +82,18 @@ def test_a_run_after_another_scenario_is_the_runs_own(overrides):
     for field in ("tip_x", "tip_y", "root_moment"):
         assert np.array_equal(getattr(after, field), getattr(alone, field)), field
     assert not np.array_equal(alone.root_moment, base.root_moment)  # the change does change the answer
+
+
+def test_threads_sharing_the_nodes_get_their_own(monkeypatch):
+    """The dashboard solves in several threads: with room for two sets of nodes and eight
+    deployments in turn, every thread's nodes are its scenario's own."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    monkeypatch.setattr(beam, "STEP_NODES_KEPT", 2)
+    changes = [{"deployment.hold_s": float(hold)} for hold in range(100, 900, 100)]
+    own = [_nodes(c, fresh=True).copy() for c in changes]
+    beam.forget_step_nodes()
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda k: _nodes(changes[k % 8], fresh=False).copy(), range(64)))
+    assert all(np.array_equal(g, own[k % 8]) for k, g in enumerate(got))
+    assert len(beam._STEP_NODES) <= 2

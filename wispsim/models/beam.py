@@ -7,6 +7,7 @@ integrated with the chain's fourth-order Magnus steps (``wispsim.integrate``).""
 
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 
 import numpy as np
@@ -39,11 +40,13 @@ FIRST_MODE_PHASE_PER_STEP_RAD = 1.0
 
 STEP_NODES_KEPT = 64
 _STEP_NODES: dict = {}  # Prepared.step_nodes by what they depend on, oldest first
+_STEP_NODES_LOCK = threading.Lock()
 
 
 def forget_step_nodes() -> None:
     """Drop the shared step nodes (``Prepared.step_nodes``): the next run of any scenario makes its own."""
-    _STEP_NODES.clear()
+    with _STEP_NODES_LOCK:
+        _STEP_NODES.clear()
 
 
 class Prepared:
@@ -97,10 +100,12 @@ class Prepared:
                tuple(self.breaks), self.max_step, self.max_phase, self.omega_hat, self.omega_first)
         nodes = _STEP_NODES.get(key)
         if nodes is None:
-            if len(_STEP_NODES) >= STEP_NODES_KEPT:
-                del _STEP_NODES[next(iter(_STEP_NODES))]
-            nodes = _STEP_NODES[key] = self._new_step_nodes()
+            nodes = self._new_step_nodes()
             nodes.flags.writeable = False
+            with _STEP_NODES_LOCK:  # the dashboard solves in several threads
+                while len(_STEP_NODES) >= STEP_NODES_KEPT:
+                    del _STEP_NODES[next(iter(_STEP_NODES))]
+                _STEP_NODES[key] = nodes
         return nodes
 
     def _new_step_nodes(self) -> np.ndarray:
