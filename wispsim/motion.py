@@ -71,9 +71,11 @@ _PCHIP_CACHE: dict = {}
 
 def _pchip(t_bytes: bytes, w_bytes: bytes) -> PchipInterpolator:
     key = (t_bytes, w_bytes)
-    if key not in _PCHIP_CACHE:
+    interp = _PCHIP_CACHE.get(key)  # one lookup: another thread may clear the store between two
+    if interp is None:
+        t = np.frombuffer(t_bytes)
+        interp = PchipInterpolator(t, np.frombuffer(w_bytes).reshape(t.size, 3), axis=0)
         if len(_PCHIP_CACHE) > 64:
             _PCHIP_CACHE.clear()
-        t = np.frombuffer(t_bytes)
-        _PCHIP_CACHE[key] = PchipInterpolator(t, np.frombuffer(w_bytes).reshape(t.size, 3), axis=0)
-    return _PCHIP_CACHE[key]
+        _PCHIP_CACHE[key] = interp
+    return interp
