@@ -158,6 +158,7 @@ def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
     # 5.0e-15 with 0.1); nodes placed 0.1 % of a piece off give 2.8e-4
     assert off.max() < 5e-13, off.max()
 
+
 def test_fast_path_with_many_modes_matches_reference():
     """12 modes on a 15 m boom (fastest mode 465 rad/s): the step follows the fastest kept mode."""
     sc = wispsim.Scenario.from_dict({

@@ -537,6 +537,7 @@ def test_a_solver_that_gives_up_names_the_stage_the_segment_and_its_reason():
         with pytest.raises(NonlinearError, match="^" + re.escape(message) + "$"):
             m.propagate(y0, n, t)
 
+
 def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_frequencies():
     """simulate_stream of the nonlinear chain: one window, the whole run; its spinning frequencies are
     those of the exact chain linearised about the straight configuration (the truth's J_u, J_udot)."""

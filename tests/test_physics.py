@@ -146,6 +146,7 @@ def test_chain_modes_are_asked_for_at_lengths_from_one_link_to_2000_m():
                                                              "(allowed 500 m <= length <= 2000 m)") + "$"):
             spinning_frequencies(sc, length)
 
+
 # --- 4. Fig. 4 against the continuum theory ----------------------------------------------------
 @pytest.fixture(scope="module")
 def fig4_continuum():
@@ -218,6 +219,42 @@ def test_steady_spin_start_is_the_chains_equilibrium():
     peak = np.hypot(r.tip_x, r.tip_y).max()
     assert peak > 1e-4
     assert np.ptp(r.tip_x) < 1e-9 * peak and np.ptp(r.tip_y) < 1e-9 * peak
+
+
+
+def test_steady_spin_start_is_the_equilibrium_under_the_spin_at_t0(monkeypatch):
+    """Under a spin table that changes from t = 0 on, the chain (all 2n modes) starts at the exact
+    chain's linearised static equilibrium under omega(0) (the truth's J_u u + a0 = 0, the spin held);
+    a chain with no unique equilibrium (its K made singular: no valid input makes it exactly so) is
+    refused with the reason and the way out."""
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.integrate import SimulationError
+    from wispsim.models import chain as chain_model
+    from wispsim.models.chain import Prepared
+
+    n, L, EJ, r = 3, 40.0, 2 * EI, 0.3
+    w0, wd = np.array([0.02, -0.01, 0.015]), np.array([0.002, 0.001, -0.003])
+    raw = _table_scenario(L, EJ, w0, wd, r).to_dict()
+    raw["chain"]["modes"] = 2 * n
+    raw["initial_state"] = "steady_spin"
+    raw["output"] = {"dt_s": 1.0}
+    res = wispsim.simulate(raw)
+    Ju, _, a0 = ec.linearize(ec.ChainParams(n, L, RHO, EI, EJ), 0.0, ec.Inputs.constant(w0, r + L))
+    u = np.linalg.solve(Ju, -a0)
+    got = np.concatenate([res.x_particles[0, :n], res.y_particles[0, :n]])
+    # measured 1.6e-10 (the truth's central differences); omega at 1 s instead of 0 moves it 0.22
+    assert np.max(np.abs(got - u)) < 5e-10 * np.max(np.abs(u)), np.max(np.abs(got - u)) / np.max(np.abs(u))
+    prep = Prepared(ScenarioInputs(wispsim.Scenario(raw)))
+    clean = chain_model.system_matrices
+
+    def singular(*args):
+        Kt, G, f = clean(*args)
+        return 0 * Kt, G, f
+
+    monkeypatch.setattr(chain_model, "system_matrices", singular)
+    with pytest.raises(SimulationError, match=r"^no steady-spin equilibrium at t = 0 \(the spun chain is singular\); "
+                                              r"use initial_state = rest_undeformed$"):
+        prep.initial_state()
 
 
 def test_retraction_deflects_more_than_extrusion(paper_runs):
