@@ -42,9 +42,9 @@ def deviation(a, b):
 
 FRONTIER_LINKS = (5.0, 2.0, 1.0, 0.5, 0.25)
 FRONTIER_MODES = (2, 4, 6, 8, 12)
-# the beam's step nodes are shared by runs with the same deployment (a slider's spin moves, a
-# sweep's rows); this row makes them afresh each run, as a new deployment does
-FRESH_NODES = "nu = 4, step nodes made afresh"
+# the beam's step grid is shared by runs with the same deployment (a slider's spin moves, a
+# sweep's rows); this row makes it afresh each run, as a new deployment does
+FRESH_GRID = "nu = 4, step grid made afresh"
 
 
 def converged_fig1():
@@ -106,11 +106,11 @@ def frontier(quick: bool) -> list[dict]:
     cases = [("chain", f"L = {L:g} m", chain, fig1.with_overrides({"chain.link_length_m": L})) for L in FRONTIER_LINKS]
     cases += [("continuum", f"nu = {nu}", beam, fig1.with_overrides({"model": "continuum", "chain.modes": nu}))
               for nu in FRONTIER_MODES]
-    cases.append(("continuum", FRESH_NODES, beam, fig1.with_overrides({"model": "continuum"})))
+    cases.append(("continuum", FRESH_GRID, beam, fig1.with_overrides({"model": "continuum"})))
     for model, label, module, sc in cases:
         def run():
-            if label == FRESH_NODES:
-                beam.forget_step_nodes()
+            if label == FRESH_GRID:
+                beam.forget_steps()
             return _answered(module.simulate(ScenarioInputs(sc)))
 
         run()
@@ -267,9 +267,9 @@ def frontier_section(report) -> list[str]:
            "| model | setting | CPU time (ms) | peak y1 error | peak M error |", "|---|---|---|---|---|"]
     out += [f"| {r['model']} | {r['setting']} | {r['ms']:.2f} | {100 * r['error_y1']:+.3f} % | {100 * r['error_M']:+.3f} % |"
             for r in rows]
-    fresh = by[("continuum", FRESH_NODES)]
-    out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms ({fresh['ms']:.2f} ms when its step nodes are made "
-            "afresh, as for a new deployment; runs that differ only in the spin share them); the chain at L = 5 m takes "
+    fresh = by[("continuum", FRESH_GRID)]
+    out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms ({fresh['ms']:.2f} ms when its step grid is made "
+            "afresh, as for a new deployment; runs that differ only in the spin share it); the chain at L = 5 m takes "
             f"{chain5['ms'] / beam4['ms']:.1f}x as long (errors {100 * chain5['error_y1']:+.1f} % / "
             f"{100 * chain5['error_M']:+.1f} %), at L = 0.25 m (about 1 % in M) {chain025['ms'] / beam4['ms']:.0f}x."]
     a = report.get("allocator")

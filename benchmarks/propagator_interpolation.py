@@ -16,7 +16,7 @@ import numpy as np
 import wispsim
 from wispsim import propagators as P
 from wispsim.inputs import ScenarioInputs
-from wispsim.integrate import exponentials, settled_runs
+from wispsim.integrate import exponentials
 from wispsim.models import beam
 
 CASES = [("fig1", {}), ("fig2", {}), ("fig5", {}), ("fig1", {"chain.modes": 8}),
@@ -25,16 +25,14 @@ CASES = [("fig1", {}), ("fig2", {}), ("fig5", {}), ("fig1", {"chain.modes": 8}),
 
 def case(name, overrides, timescales):
     prep = beam.Prepared(ScenarioInputs(wispsim.preset(name).with_overrides({"model": "continuum", **overrides})))
-    nodes = prep.step_nodes()
-    h = np.diff(nodes)
-    starts, _ = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
-    exponents = beam.step_exponents(prep, nodes, starts)
-    t0 = nodes[:-1][starts]
+    steps = prep.steps()
+    starts, t0, h = steps.starts, steps.t0, steps.h
+    exponents = beam.step_exponents(prep, steps.nodes, starts)
     own = exponentials(exponents(np.arange(len(starts), dtype=float)))
     rows = []
     for share in timescales:
         P.PIECE_TIMESCALES = share
-        props = P.SmoothPropagators(exponents, t0, h[starts], np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
+        props = P.SmoothPropagators(exponents, t0, h, np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
         E = props(0, len(starts))
         worst = 0.0
         for a, b in zip(props.starts, props.ends):

@@ -1,6 +1,8 @@
-"""What the beam shares between scenarios (its step nodes, ``Prepared.step_nodes``; its constant
+"""What the beam shares between scenarios (its step grid, ``Prepared.steps``; its constant
 matrices over the moving coordinates, ``_active_terms``): a scenario must get what it would get on
 its own, whatever was run before it."""
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -31,19 +33,24 @@ VARIANTS = [
 PAIRS = [({}, v) for v in VARIANTS] + [({"chain.modes": 2}, {"chain.modes": 2, "boom.EJ_Nm2": 2.0e4})]
 
 
-def _nodes(overrides, fresh):
+def _steps(overrides, fresh):
     if fresh:
-        beam.forget_step_nodes()
-    return beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({**BASE, **overrides}))).step_nodes()
+        beam.forget_steps()
+    return beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({**BASE, **overrides}))).steps()
+
+
+def _nodes(overrides, fresh):
+    return _steps(overrides, fresh).nodes
 
 
 @pytest.mark.parametrize("before, overrides", PAIRS, ids=lambda o: ",".join(o) or "fig1")
-def test_nodes_after_another_scenario_are_the_scenarios_own(before, overrides):
-    alone = _nodes(overrides, fresh=True).copy()
-    _nodes(before, fresh=True)
-    after = _nodes(overrides, fresh=False)
-    assert np.array_equal(after, alone)
-    assert not np.array_equal(alone, _nodes(before, fresh=True))  # the change does change the nodes
+def test_steps_after_another_scenario_are_the_scenarios_own(before, overrides):
+    alone = _steps(overrides, fresh=True)
+    _steps(before, fresh=True)
+    after = _steps(overrides, fresh=False)
+    for field in dataclasses.fields(beam.Steps):
+        assert np.array_equal(getattr(after, field.name), getattr(alone, field.name)), field.name
+    assert not np.array_equal(alone.nodes, _nodes(before, fresh=True))  # the change does change the nodes
 
 
 def test_a_change_of_spin_rate_or_axis_reuses_the_nodes():
@@ -53,9 +60,11 @@ def test_a_change_of_spin_rate_or_axis_reuses_the_nodes():
     assert np.array_equal(first, _nodes({"spin.omega_rad_s": [0.01, 0.01, 0.0]}, fresh=True))
 
 
-def test_nodes_are_read_only():
-    with pytest.raises(ValueError):
-        _nodes({}, fresh=True)[0] = 1.0
+def test_steps_are_read_only():
+    steps = _steps({}, fresh=True)
+    for field in dataclasses.fields(beam.Steps):
+        with pytest.raises(ValueError):
+            getattr(steps, field.name)[0] = 1
 
 
 # each changes one of the constant matrices' inputs: damping (one value, per mode), exit offset,
@@ -89,11 +98,11 @@ def test_threads_sharing_the_nodes_get_their_own(monkeypatch):
     deployments in turn, every thread's nodes are its scenario's own."""
     from concurrent.futures import ThreadPoolExecutor
 
-    monkeypatch.setattr(beam, "STEP_NODES_KEPT", 2)
+    monkeypatch.setattr(beam, "STEPS_KEPT", 2)
     changes = [{"deployment.hold_s": float(hold)} for hold in range(100, 900, 100)]
     own = [_nodes(c, fresh=True).copy() for c in changes]
-    beam.forget_step_nodes()
+    beam.forget_steps()
     with ThreadPoolExecutor(4) as pool:
         got = list(pool.map(lambda k: _nodes(changes[k % 8], fresh=False).copy(), range(64)))
     assert all(np.array_equal(g, own[k % 8]) for k, g in enumerate(got))
-    assert len(beam._STEP_NODES) <= 2
+    assert len(beam._STEPS) <= 2

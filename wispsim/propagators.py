@@ -85,15 +85,16 @@ def _ranges(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class SmoothPropagators:
     """The propagators of steps 0..N-1 (start times t0, lengths h, the coefficients' timescale in
-    s, per step), where ``exponents(position)`` gives the Magnus exponents of steps at (fractional)
+    s, per step; or the ``pieces`` from ``smooth_pieces`` of those, when known), where ``exponents(position)`` gives the Magnus exponents of steps at (fractional)
     step positions: j + f is the step of length h_j that starts f h_j after step j. Building it
     computes and checks every piece's nodes and exponentiates the steps of the short pieces (in one
     call: its fixed cost is that of ~60 matrices); calling it gives the propagators of a range of
     steps."""
 
-    def __init__(self, exponents, t0: np.ndarray, h: np.ndarray, cut: np.ndarray, timescale: np.ndarray):
+    def __init__(self, exponents, t0: np.ndarray, h: np.ndarray, cut: np.ndarray | None = None,
+                 timescale: np.ndarray | None = None, pieces: np.ndarray | None = None):
         N = len(h)
-        starts = smooth_pieces(t0, h, cut, timescale)
+        starts = smooth_pieces(t0, h, cut, timescale) if pieces is None else pieces
         a, b = starts, np.append(starts[1:], N)[: len(starts)]
         direct, direct_E, kept_a, kept_b, kept_coef = [], [], [], [], []
         self.shape = None  # of one propagator

@@ -8,6 +8,7 @@ integrated with the chain's fourth-order Magnus steps (``wispsim.integrate``).""
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -19,7 +20,7 @@ from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
                          output_windows, settled_runs, small_matmul, step_nodes)
 from ..motion import SpinHistory
-from ..propagators import SmoothPropagators
+from ..propagators import SmoothPropagators, smooth_pieces
 from ..result import Result
 from ..scenario import MAX_LENGTH_M, Scenario
 
@@ -38,15 +39,29 @@ MAX_PHASE_PER_STEP_RAD = 4.0
 FIRST_MODE_PHASE_PER_STEP_RAD = 1.0
 
 
-STEP_NODES_KEPT = 64
-_STEP_NODES: dict = {}  # Prepared.step_nodes by what they depend on, oldest first
-_STEP_NODES_LOCK = threading.Lock()
+STEPS_KEPT = 64
+_STEPS: dict = {}  # Prepared.steps by what they depend on, oldest first
+_STEPS_LOCK = threading.Lock()
 
 
-def forget_step_nodes() -> None:
-    """Drop the shared step nodes (``Prepared.step_nodes``): the next run of any scenario makes its own."""
-    with _STEP_NODES_LOCK:
-        _STEP_NODES.clear()
+def forget_steps() -> None:
+    """Drop the shared step grids (``Prepared.steps``): the next run of any scenario makes its own."""
+    with _STEPS_LOCK:
+        _STEPS.clear()
+
+
+@dataclass(frozen=True)
+class Steps:
+    """A run's step grid and what follows from it alone (arrays read-only): the step nodes; the
+    first step of each distinct step and the distinct step of every step (``settled_runs``); the
+    distinct steps' start times and lengths, and their smooth pieces (``smooth_pieces``: cut at the
+    input breakpoints, within a share of the coefficients' timescale)."""
+    nodes: np.ndarray
+    starts: np.ndarray
+    run: np.ndarray
+    t0: np.ndarray
+    h: np.ndarray
+    pieces: np.ndarray
 
 
 class Prepared:
@@ -90,23 +105,37 @@ class Prepared:
         return system(self.mats, omega, omega_dot, length, l_dot, l_ddot, self.r, self.EI, self.EJ, self.rho,
                       self.zeta)
 
-    def step_nodes(self) -> np.ndarray:
-        """Output times, input breakpoints, and subdivisions by the step rule above (the modes'
-        frequencies Omega / l^2 taken at the shorter end of each interval's length range; the phase
-        rules only while the length changes), then by the length timescale (``length_limited``).
-        Read-only, and shared by the scenarios that differ in nothing these depend on: a sweep's rows
-        or a slider's moves that change only the spin's rate or axis."""
+    def steps(self) -> Steps:
+        """The run's ``Steps``, shared by the scenarios that differ in nothing they depend on (the
+        deployment, the output grid, the inputs' breakpoints and timescale, the step rules and the
+        modes' frequencies): a sweep's rows or a slider's moves that change only the spin's rate or
+        axis."""
         key = (tuple(sorted(self.scenario.deployment.items())), self.scenario.data["output"]["dt_s"],
-               tuple(self.breaks), self.max_step, self.max_phase, self.omega_hat, self.omega_first)
-        nodes = _STEP_NODES.get(key)
-        if nodes is None:
-            nodes = self._new_step_nodes()
-            nodes.flags.writeable = False
-            with _STEP_NODES_LOCK:  # the dashboard solves in several threads
-                while len(_STEP_NODES) >= STEP_NODES_KEPT:
-                    del _STEP_NODES[next(iter(_STEP_NODES))]
-                _STEP_NODES[key] = nodes
-        return nodes
+               tuple(self.breaks), self.base.input_timescale(), self.max_step, self.max_phase, self.omega_hat,
+               self.omega_first)
+        steps = _STEPS.get(key)
+        if steps is None:
+            steps = self._new_steps()
+            with _STEPS_LOCK:  # the dashboard solves in several threads
+                while len(_STEPS) >= STEPS_KEPT:
+                    del _STEPS[next(iter(_STEPS))]
+                _STEPS[key] = steps
+        return steps
+
+    def step_nodes(self) -> np.ndarray:
+        """The run's step nodes (``steps``)."""
+        return self.steps().nodes
+
+    def _new_steps(self) -> Steps:
+        nodes = self._new_step_nodes()
+        h = np.diff(nodes)
+        starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], self.base.steady_from)))
+        t0 = nodes[:-1][starts]
+        pieces = smooth_pieces(t0, h[starts], np.isin(t0, self.breaks), self.coefficient_timescale(t0))
+        steps = Steps(nodes, starts, run, t0, h[starts], pieces)
+        for array in (nodes, starts, run, t0, steps.h, pieces):
+            array.flags.writeable = False
+        return steps
 
     def _new_step_nodes(self) -> np.ndarray:
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
@@ -175,18 +204,14 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
 
 def fast_windows(prep: Prepared, chunk_points: int | None):
     t_out = prep.t_out
-    nodes = prep.step_nodes()
+    steps = prep.steps()
     nu = prep.nu
     act = prep.active
     a_ = len(act)
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
-    h = np.diff(nodes)
-    starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
-    t0 = nodes[:-1][starts]
-    propagators = SmoothPropagators(step_exponents(prep, nodes, starts), t0, h[starts], np.isin(t0, prep.breaks),
-                                    prep.coefficient_timescale(t0))
-    for progress, times, states in output_windows(t_out, nodes, s, propagators, run, chunk_points):
+    propagators = SmoothPropagators(step_exponents(prep, steps.nodes, steps.starts), steps.t0, steps.h, pieces=steps.pieces)
+    for progress, times, states in output_windows(t_out, steps.nodes, s, propagators, steps.run, chunk_points):
         q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
         q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
         yield progress, outputs(prep, times, q, qd, "fast")
