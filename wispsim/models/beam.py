@@ -138,6 +138,9 @@ class Prepared:
         return steps
 
     def _new_step_nodes(self) -> np.ndarray:
+        """Output times, input breakpoints, and subdivisions by the step rule above (the modes'
+        frequencies Omega / l^2 taken at the shorter end of each interval's length range; the phase
+        rules only while the length changes), then by the length timescale (``length_limited``)."""
         nodes = step_nodes(self.t_out, self.breaks, np.inf)
         ends = self.base.length(nodes)[0]
         shortest = np.minimum(ends[:-1], ends[1:])
@@ -210,7 +213,8 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     a_ = len(act)
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
-    propagators = SmoothPropagators(step_exponents(prep, steps.nodes, steps.starts), steps.t0, steps.h, pieces=steps.pieces)
+    propagators = SmoothPropagators(step_exponents(prep, steps.nodes, steps.starts), steps.t0, steps.h,
+                                    pieces=steps.pieces)
     for progress, times, states in output_windows(t_out, steps.nodes, s, propagators, steps.run, chunk_points):
         q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
         q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
