@@ -85,8 +85,9 @@ def _ranges(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class SmoothPropagators:
     """The propagators of steps 0..N-1 (start times t0, lengths h, the coefficients' timescale in
-    s, per step; or the ``pieces`` from ``smooth_pieces`` of those, when known), where ``exponents(position)`` gives the Magnus exponents of steps at (fractional)
-    step positions: j + f is the step of length h_j that starts f h_j after step j. Building it
+    s, per step; or the ``pieces`` from ``smooth_pieces`` of those, when known), where
+    ``exponents(position)`` gives the Magnus exponents of steps at (fractional) step positions:
+    j + f is the step of length h_j that starts f h_j after step j. Building it
     computes and checks every piece's nodes and exponentiates the steps of the short pieces (in one
     call: its fixed cost is that of ~60 matrices); calling it gives the propagators of a range of
     steps."""
