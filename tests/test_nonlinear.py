@@ -242,6 +242,7 @@ def test_jacobi_integral_with_the_production_integrator():
     t = np.linspace(0.0, 0.5 * T, 11)
     m = Model(sc, tol=1e-5, linearisation="fd")
     Y = m.propagate(y0, n, t)
+    assert np.array_equal(Y[0], y0)  # the given state, not its round trip through the eigenbasis
     H, kin = _jacobi(m, n, omega, L, Y)
     assert np.max(np.abs(H - H[0])) < 1e-6 * kin.max()  # measured 2.8e-7
 
@@ -536,6 +537,23 @@ def test_a_solver_that_gives_up_names_the_stage_the_segment_and_its_reason():
         m.deriv = poisoned
         with pytest.raises(NonlinearError, match="^" + re.escape(message) + "$"):
             m.propagate(y0, n, t)
+
+
+def test_an_ill_conditioned_eigenbasis_is_refused_with_its_condition_number():
+    """A chain damped far past critical (zeta = 1e10, built past the validator's 0.99): its modal
+    eigenvectors [phi; lam phi] have lam ~ -Omega / (2 zeta) and ~ -2 zeta Omega, a basis of 1-norm
+    condition number 1.5e11 (numpy's, from its own inverse); the exponential integrator refuses it
+    with the stage and that number."""
+    n, L = 2, 6.0
+    raw = fixed_scenario(n, L, [0.0, 0.0, 0.0], hold=1.0, dt=0.5).to_dict()
+    raw["chain"]["damping_ratio"] = 1e10
+    m = Model(Scenario(raw))
+    cond = np.linalg.cond(modal_eigensystem(m.stage(n))[1], 1)
+    assert cond > 1e10
+    with pytest.raises(NonlinearError, match="^" + re.escape(
+            f"stage n = {n}: the linearised chain has an ill-conditioned eigenbasis (cond {cond:.3g}); "
+            "use method = 'Radau'") + "$"):
+        m.integrate()
 
 
 def test_the_nonlinear_model_streams_one_window_and_has_the_linear_chains_frequencies():
