@@ -80,11 +80,9 @@ def chain_breakdown(reps: int = 20) -> str:
 
     sc = wispsim.preset("fig1")
     prep = chain.Prepared(ScenarioInputs(sc))
-    nodes, stage, switch_after = chain._step_plan(prep)
-    h = np.diff(nodes)
-    steady = int(np.searchsorted(nodes[:-1], prep.base.steady_from))
-    starts, run = ig.settled_runs(h, steady)
-    E = chain._step_propagators(prep, nodes, stage)[0](0, len(starts))[run]
+    grid = prep.steps()
+    stage, switch_after, starts, run = grid.stage, grid.switch_after, grid.starts, grid.run
+    E = chain._step_propagators(prep, grid)(0, len(starts))[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
 
@@ -102,11 +100,13 @@ def chain_breakdown(reps: int = 20) -> str:
     parts = [
         ("scenario inputs and preparation (deployment plan, stages, tables from the cache)",
          lambda: chain.Prepared(ScenarioInputs(sc))),
-        ("step plan, identical steps after the inputs settle",
-         lambda: (chain._step_plan(prep), ig.settled_runs(h, steady))),
+        ("step grid: nodes, stages, identical steps after the inputs settle, smooth pieces (made afresh; a run "
+         "that differs from an earlier one only in the spin shares it)",
+         lambda: (chain.SHARED_STEPS.clear(), prep.steps())),
         ("step propagators: A(t) (Eqs. 18-20, 26) and Magnus exponentials at the pieces' nodes, the series between",
-         lambda: chain._step_propagators(prep, nodes, stage)[0](0, len(starts))),
-        ("stage switches (Eqs. 21-25)", lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
+         lambda: chain._step_propagators(prep, grid)(0, len(starts))),
+        ("stage switches (Eqs. 21-25)",
+         lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
         ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep])),
         ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.moving, prep.moving_zeta, prep.t_out,
                                                                    res.q[:, prep.coords], res.qdot[:, prep.coords], "fast")),
@@ -114,7 +114,7 @@ def chain_breakdown(reps: int = 20) -> str:
     ]
     total = best(lambda: chain.simulate(ScenarioInputs(sc)).summary)
     rows = [(name, best(fn)) for name, fn in parts]
-    out = [f"One Fig. 1 chain run: {len(h)} steps ({len(starts)} distinct), nu = {prep.tb.nu}, "
+    out = [f"One Fig. 1 chain run: {len(run)} steps ({len(starts)} distinct), nu = {prep.tb.nu}, "
            f"{len(prep.t_out)} outputs; CPU ms, best of {reps}:", "",
            "| stage | CPU ms | share of the run |", "|---|---|---|"]
     rows.append(("the rest: trajectory array, Result, Python, caches cold when the stages run in one go",

@@ -136,7 +136,7 @@ def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
     step's propagator is its own Magnus-4 exponential, computed at the step's Gauss points."""
     from wispsim.inputs import ScenarioInputs
     from wispsim.integrate import GAUSS, augmented_matrices, exponentials, magnus_exponents
-    from wispsim.models.chain import Prepared, _step_plan, _step_propagators
+    from wispsim.models.chain import Prepared, _step_propagators
 
     sc = wispsim.Scenario.from_dict({
         "chain": {"link_length_m": 5.0, "modes": 4},
@@ -145,8 +145,9 @@ def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
                        "duration_s": 300.0, "hold_s": 0.0},
         "output": {"dt_s": 0.5}})
     prep = Prepared(ScenarioInputs(sc))
-    nodes, stage, _ = _step_plan(prep)
-    propagators, run = _step_propagators(prep, nodes, stage)
+    grid = prep.steps()
+    nodes, stage, run = grid.nodes, grid.stage, grid.run
+    propagators = _step_propagators(prep, grid)
     assert len(propagators.starts) > 5  # pieces interpolated: the check is not trivial
     first = np.flatnonzero(np.diff(run, prepend=-1))
     t0, h, n = nodes[first], np.diff(nodes)[first], np.tile(stage[first], 2)

@@ -1,11 +1,10 @@
 """The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
-oscillator and sorted by scaling power inside), the blocked propagation and the powers of a repeated step against the plain product."""
+oscillator and sorted by scaling power inside), the blocked propagation against the plain product."""
 
 import numpy as np
-import pytest
 from scipy.linalg import expm
 
-from wispsim.integrate import exponentials, expm_batch, propagate, propagate_repeated, settled_runs
+from wispsim.integrate import exponentials, expm_batch, propagate, settled_runs
 
 
 def _exponents(rng, count, modes):
@@ -50,19 +49,6 @@ def test_blocked_propagation_is_the_product_of_the_steps():
         states.append(Ei @ states[-1])
     expected = np.array(states)
     assert np.allclose(propagate(E, s0), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
-
-
-@pytest.mark.parametrize("count", [1, 31, 32, 33, 101])
-def test_repeated_propagation_is_the_power_of_the_step(count):
-    rng = np.random.default_rng(count)
-    E = np.eye(5) + 0.05 * rng.normal(size=(5, 5))
-    s0 = rng.normal(size=5)
-    expected, s = [], s0
-    for _ in range(count):
-        s = E @ s
-        expected.append(s)
-    expected = np.array(expected)
-    assert np.allclose(propagate_repeated(E, s0, count), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
 
 
 def test_settled_steps_are_grouped_by_length_and_the_others_kept_apart():

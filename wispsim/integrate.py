@@ -235,28 +235,6 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     return np.concatenate([s0[None, :], inner])
 
 
-def propagate_repeated(E: np.ndarray, s0: np.ndarray, count: int) -> np.ndarray:
-    """States s_1 .. s_count of s_{k+1} = E s_k for one propagator E repeated (the steps after every
-    input settles): the powers E^1 .. E^B by doubling (log2 B products), then one serial step per
-    block of B."""
-    B = PROPAGATION_BLOCK
-    n = len(s0)
-    P = np.empty((B, n, n))
-    P[0] = E
-    m = 1
-    while m < B:
-        k = min(m, B - m)
-        np.matmul(P[:k], P[m - 1], out=P[m : m + k])  # E^(i+1) E^m = E^(m+i+1)
-        m += k
-    nb = -(-count // B)
-    starts = np.empty((nb, n))
-    s = s0
-    for b in range(nb):
-        starts[b] = s
-        s = P[-1] @ s
-    return (P @ starts.T).transpose(2, 0, 1).reshape(nb * B, n)[:count]
-
-
 def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):
     """The fast path's states at the output times t_out (a subset of the step nodes), in windows of
     ``chunk_points`` outputs (one window for None): yields (progress 0..1, times, states there).
@@ -273,15 +251,9 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
     for a, b in zip(bounds[:-1] or [0], bounds[1:] or [0]):
         i0, i1 = at[a], at[b]
         if i1 > i0:
-            lo, last = run[i0], run[i1 - 1]
-            # a run of one repeated step at the end (every input settled; no switch there) by powers
-            tail = i1 - max(i0, int(np.searchsorted(run, last)))
-            tail = tail if tail >= 2 * PROPAGATION_BLOCK else 0
-            E = propagators(lo, last + 1)
-            head = E[run[i0 : i1 - tail] - lo]
-            states = propagate(head if compose is None else compose(head, i0, i1 - tail), s)
-            if tail:
-                states = np.concatenate([states, propagate_repeated(E[last - lo], states[-1], tail)])
+            lo = run[i0]
+            E = propagators(lo, run[i1 - 1] + 1)[run[i0:i1] - lo]
+            states = propagate(E if compose is None else compose(E, i0, i1), s)
         else:
             states = s[None, :]
         if not np.all(np.isfinite(states)):

@@ -7,8 +7,6 @@ integrated with the chain's fourth-order Magnus steps (``wispsim.integrate``).""
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -18,11 +16,13 @@ from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_f
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
-                         output_windows, settled_runs, small_matmul, step_nodes)
+                         output_windows, small_matmul, step_nodes)
 from ..motion import SpinHistory
-from ..propagators import SmoothPropagators, smooth_pieces
+from ..propagators import SmoothPropagators
 from ..result import Result
 from ..scenario import MAX_LENGTH_M, Scenario
+from ..shared import SharedStore
+from ..step_grid import StepGrid, step_grid
 
 # Deflected shape for the 3D view and the slope (validity) check: points along the beam at
 # xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
@@ -39,29 +39,7 @@ MAX_PHASE_PER_STEP_RAD = 4.0
 FIRST_MODE_PHASE_PER_STEP_RAD = 1.0
 
 
-STEPS_KEPT = 64
-_STEPS: dict = {}  # Prepared.steps by what they depend on, oldest first
-_STEPS_LOCK = threading.Lock()
-
-
-def forget_steps() -> None:
-    """Drop the shared step grids (``Prepared.steps``): the next run of any scenario makes its own."""
-    with _STEPS_LOCK:
-        _STEPS.clear()
-
-
-@dataclass(frozen=True)
-class Steps:
-    """A run's step grid and what follows from it alone (arrays read-only): the step nodes; the
-    first step of each distinct step and the distinct step of every step (``settled_runs``); the
-    distinct steps' start times and lengths, and their smooth pieces (``smooth_pieces``: cut at the
-    input breakpoints, within a share of the coefficients' timescale)."""
-    nodes: np.ndarray
-    starts: np.ndarray
-    run: np.ndarray
-    t0: np.ndarray
-    h: np.ndarray
-    pieces: np.ndarray
+SHARED_STEPS = SharedStore(64)  # Prepared.steps by what they depend on
 
 
 class Prepared:
@@ -105,37 +83,20 @@ class Prepared:
         return system(self.mats, omega, omega_dot, length, l_dot, l_ddot, self.r, self.EI, self.EJ, self.rho,
                       self.zeta)
 
-    def steps(self) -> Steps:
-        """The run's ``Steps``, shared by the scenarios that differ in nothing they depend on (the
+    def steps(self) -> StepGrid:
+        """The run's ``StepGrid``, shared by the scenarios that differ in nothing it depends on (the
         deployment, the output grid, the inputs' breakpoints and timescale, the step rules and the
         modes' frequencies): a sweep's rows or a slider's moves that change only the spin's rate or
         axis."""
         key = (tuple(sorted(self.scenario.deployment.items())), self.scenario.data["output"]["dt_s"],
                tuple(self.breaks), self.base.input_timescale(), self.max_step, self.max_phase, self.omega_hat,
                self.omega_first)
-        steps = _STEPS.get(key)
-        if steps is None:
-            steps = self._new_steps()
-            with _STEPS_LOCK:  # the dashboard solves in several threads
-                while len(_STEPS) >= STEPS_KEPT:
-                    del _STEPS[next(iter(_STEPS))]
-                _STEPS[key] = steps
-        return steps
+        return SHARED_STEPS.get(key, lambda: step_grid(self._new_step_nodes(), self.base.steady_from,
+                                                       self.breaks, self.coefficient_timescale))
 
     def step_nodes(self) -> np.ndarray:
         """The run's step nodes (``steps``)."""
         return self.steps().nodes
-
-    def _new_steps(self) -> Steps:
-        nodes = self._new_step_nodes()
-        h = np.diff(nodes)
-        starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], self.base.steady_from)))
-        t0 = nodes[:-1][starts]
-        pieces = smooth_pieces(t0, h[starts], np.isin(t0, self.breaks), self.coefficient_timescale(t0))
-        steps = Steps(nodes, starts, run, t0, h[starts], pieces)
-        for array in (nodes, starts, run, t0, steps.h, pieces):
-            array.flags.writeable = False
-        return steps
 
     def _new_step_nodes(self) -> np.ndarray:
         """Output times, input breakpoints, and subdivisions by the step rule above (the modes'

@@ -8,14 +8,15 @@ import numpy as np
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         integrate_reference, length_limited, magnus_exponents, output_windows, settled_runs,
-                         step_nodes)
+                         integrate_reference, length_limited, magnus_exponents, output_windows, step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
 from ..scenario import Scenario
+from ..shared import SharedStore
 from ..stages import ChainStages
+from ..step_grid import StepGrid, step_grid
 
 # Steps per input timescale for the fast path: 150 keeps x1, y1, M within ~2e-5 of the reference
 # for a 74 s spin-up (tests/test_accuracy.py); with the paper's 300 s spin-up or 1500 s T_max the
@@ -42,6 +43,22 @@ class Prepared(ChainStages):
         omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
         self.max_step = min(FAST_MAX_STEP_S, self.base.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
+
+    def steps(self) -> StepGrid:
+        """The run's ``StepGrid`` (``_step_plan``; pieces within a stage, between input breakpoints,
+        over the inputs' timescale), shared by the scenarios that differ in nothing it depends on
+        (the deployment and link length, the output grid, the inputs' breakpoints and timescale, the
+        step cap): a sweep's rows or a slider's moves that change only the spin's rate or axis."""
+        key = (tuple(sorted(self.scenario.deployment.items())), self.L, self.scenario.data["output"]["dt_s"],
+               tuple(self.breaks), self.base.input_timescale(), self.max_step)
+
+        def make():
+            nodes, stage, switch_after = _step_plan(self)
+            timescale = self.base.input_timescale()
+            return step_grid(nodes, self.base.steady_from, self.breaks, lambda t0: np.full(len(t0), timescale),
+                             stage, switch_after)
+
+        return SHARED_STEPS.get(key, make)
 
     def initial_state(self) -> np.ndarray:
         nu = self.tb.nu
@@ -76,6 +93,9 @@ def stream(inputs: ScenarioInputs, chunk_points: int):
     yield from fast_windows(Prepared(inputs), chunk_points)
 
 
+SHARED_STEPS = SharedStore(64)  # Prepared.steps by what they depend on
+
+
 def _step_plan(prep: Prepared):
     nodes = length_limited(step_nodes(prep.t_out, prep.breaks, prep.max_step), prep.plan.kinematics)
     stage = prep.plan.stage(0.5 * (nodes[:-1] + nodes[1:]))
@@ -84,10 +104,11 @@ def _step_plan(prep: Prepared):
 
 
 def fast_windows(prep: Prepared, chunk_points: int | None):
-    nodes, stage, switch_after = _step_plan(prep)
+    grid = prep.steps()
+    stage, switch_after = grid.stage, grid.switch_after
     nu, a_ = prep.tb.nu, prep.moving.nu
     s = prep.initial_state()[np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])]
-    propagators, run = _step_propagators(prep, nodes, stage)
+    propagators = _step_propagators(prep, grid)
 
     def switches(E, i0, i1):
         return apply_switches(prep.moving, E, stage[i0:i1], switch_after[i0:i1])
@@ -95,18 +116,18 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     def where(i):
         return f" (stage n = {stage[max(i - 1, 0)]})"
 
-    for progress, times, states in output_windows(prep.t_out, nodes, s, propagators, run, chunk_points, switches,
-                                                  where):
+    for progress, times, states in output_windows(prep.t_out, grid.nodes, s, propagators, grid.run, chunk_points,
+                                                  switches, where):
         result = outputs(prep, prep.moving, prep.moving_zeta, times, states[:, :a_], states[:, a_ : 2 * a_], "fast")
         result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
         yield progress, result
 
 
-def _step_propagators(prep: Prepared, nodes, stage):
+def _step_propagators(prep: Prepared, grid: StepGrid) -> SmoothPropagators:
     """The Magnus-4 propagators of the run's distinct steps (``SmoothPropagators``: pieces within a
-    stage, between input breakpoints) and the distinct step of every step."""
+    stage, between input breakpoints)."""
+    nodes, stage, starts = grid.nodes, grid.stage, grid.starts
     h = np.diff(nodes)
-    starts, run = settled_runs(h, int(np.searchsorted(nodes[:-1], prep.base.steady_from)))
 
     def exponents(position):
         k = np.floor(position).astype(int)
@@ -117,10 +138,7 @@ def _step_propagators(prep: Prepared, nodes, stage):
                                prep.moving_zeta)
         return magnus_exponents(A[: len(k)], A[len(k) :], hs)
 
-    t0 = nodes[:-1][starts]
-    cut = np.isin(t0, prep.breaks)
-    cut[1:] |= stage[starts][1:] != stage[starts][:-1]
-    return SmoothPropagators(exponents, t0, h[starts], cut, np.full(len(starts), prep.base.input_timescale())), run
+    return SmoothPropagators(exponents, grid.t0, grid.h, pieces=grid.pieces)
 
 
 def _all_coordinates(prep: Prepared, v: np.ndarray) -> np.ndarray:
