@@ -59,7 +59,8 @@ def ws_handshake(port: int, origin: str, token: str, cookie: str | None = None) 
 
 
 def pull_document(port: int, origin: str, token: str, cookie: str) -> str:
-    """The session's document as the browser receives it (Bokeh's PULL-DOC-REPLY content, JSON text)."""
+    """The session's document as the browser receives it: Bokeh's PULL-DOC-REPLY content and the
+    PATCH-DOC contents pushed before it (JSON texts, one per line)."""
     from tornado.httpclient import HTTPRequest
     from tornado.websocket import websocket_connect
 
@@ -72,10 +73,18 @@ def pull_document(port: int, origin: str, token: str, cookie: str) -> str:
                 await ws.read_message()
             for frame in ('{"msgid": "1", "msgtype": "PULL-DOC-REQ"}', "{}", "{}"):
                 await ws.write_message(frame)
-            header = json.loads(await ws.read_message())
-            assert header["msgtype"] == "PULL-DOC-REPLY", header
-            await ws.read_message()
-            return await ws.read_message()
+            # the server may push the parts of the page it builds meanwhile (PATCH-DOC) before the
+            # reply; the browser gets both, and so does the check
+            received = []
+            while True:
+                header = json.loads(await ws.read_message())
+                await ws.read_message()  # metadata
+                received.append(await ws.read_message())
+                for _ in range(2 * header.get("num_buffers", 0)):  # each buffer: its header, its payload
+                    await ws.read_message()
+                if header["msgtype"] == "PULL-DOC-REPLY":
+                    return "\n".join(received)
+                assert header["msgtype"] == "PATCH-DOC", header
         finally:
             ws.close()
 
