@@ -23,13 +23,14 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 import wispsim
 from wispsim.deployment import plan
 from wispsim.inputs import ScenarioInputs
 from wispsim.models import chain as linear_chain
-from wispsim.models.nonlinear import (Model, NonlinearError, Stage, _g_and_p, _phi123, _quantise, modal_eigensystem,
-                                      simulate_nonlinear, switch_state)
+from wispsim.models.nonlinear import (Model, NonlinearError, Stage, _Exponential, _g_and_p, _phi123, _quantise,
+                                      modal_eigensystem, simulate_nonlinear, switch_state)
 from wispsim.scenario import Scenario
 
 try:  # tests/ on sys.path (rootdir-less "prepend" import mode)
@@ -537,6 +538,29 @@ def test_a_solver_that_gives_up_names_the_stage_the_segment_and_its_reason():
         m.deriv = poisoned
         with pytest.raises(NonlinearError, match="^" + re.escape(message) + "$"):
             m.propagate(y0, n, t)
+
+
+def test_the_exponential_step_is_fourth_order_and_its_extension_third():
+    """One step of the exponential integrator on a forced oscillator y' = J y + N(t, y) (J the damped
+    linear part, N a forcing and terms in both components), against solve_ivp at rtol 1e-13: the step's
+    error falls as h^5 (order four) and that of its continuous extension inside the step as h^4
+    (order three). A wrong weight of the scheme lowers the order: the step control then shrinks the
+    step without end, which this shows in one step."""
+    J = np.array([[0.0, 1.0], [-9.0, -0.6]])
+
+    def f(t, y):
+        return J @ y + np.array([0.4 * y[1] ** 2, np.cos(2 * t) - 2.0 * y[0] ** 3])
+
+    y0 = np.array([0.5, -0.3])
+    ex = _Exponential(J)
+    step, inside = [], []
+    for h in (0.1, 0.05, 0.025):
+        want = solve_ivp(f, (0, h), y0, method="DOP853", rtol=1e-13, atol=1e-15, t_eval=[0.3 * h, h]).y
+        new, _, saved = ex.step(f, 0.0, ex.to_modal(y0), h)
+        step.append(np.abs(ex.to_physical(new) - want[:, 1]).max())
+        inside.append(np.abs(ex.dense(saved, h, 0.3) - want[:, 0]).max())
+    assert np.all(np.log2(np.divide(step[:-1], step[1:])) > 4.6), step  # measured 4.99, 5.01
+    assert np.all(np.log2(np.divide(inside[:-1], inside[1:])) > 3.8), inside  # 4.04, 4.03
 
 
 def test_an_ill_conditioned_eigenbasis_is_refused_with_its_condition_number():
