@@ -68,6 +68,30 @@ def test_the_reference_path_hands_its_solver_options_to_scipy():
         wispsim.simulate(sc, method="dop853")
 
 
+def test_a_failed_reference_integration_names_its_stage_its_segment_and_scipys_reason():
+    """A 20 s smooth extrusion 15 -> 22 m (one switch, n = 3 -> 4, at 12.2 s) whose inputs turn NaN
+    after 5 s: scipy gives up in the first stage."""
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.integrate import DivergenceError
+    from wispsim.models.chain import Prepared, reference
+
+    prep = Prepared(ScenarioInputs(wispsim.Scenario.from_dict({
+        "spin": {"kind": "spinup", "omega_rad_s": [0.02, 0.0, 0.01], "rise_time_s": 30.0},
+        "deployment": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 22.0, "profile": "smooth",
+                       "duration_s": 20.0, "hold_s": 0.0}})))
+    clean = prep.inputs
+
+    def poisoned(t, n):
+        omega, omega_dot, d, d_dot, d_ddot = clean(t, n)
+        return omega, omega_dot, np.where(t > 5.0, np.nan, d), d_dot, d_ddot
+
+    prep.inputs = poisoned
+    message = (f"reference integration failed in stage n = 3 (0..{prep.plan.switch_times[0]:.6g} s): "
+               "Required step size is less than spacing between numbers.")
+    with pytest.raises(DivergenceError, match="^" + re.escape(message) + "$"):
+        reference(prep)
+
+
 def test_stream_and_batch_equal_simulate():
     sc = wispsim.preset("fig2")
     full = wispsim.simulate(sc)
