@@ -238,7 +238,7 @@ class Controls:
                 self.errors[pname] = pn.pane.HTML("", css_classes=["ws-field-error"], stylesheets=[CSS],
                                                   sizing_mode="stretch_width", margin=(0, 10))
                 self.containers[pname].append(self.errors[pname])
-        for pname, pane in self.errors.items():
+        for pname, pane in list(self.errors.items()):  # a card's part may add to it from its thread
             msg = errs.get(pname, "")
             pane.object = f"⚠ {html.escape(msg)}" if msg else ""
             pane.visible = bool(msg)
@@ -376,7 +376,9 @@ def _in_turns(steps, below_the_fold=()):
             step()
         return
     pending = list(steps)
-    later = {"on": False, "since": 0.0}
+    # building: a step popped, not yet done; views: how many of ``steps`` (the views a run
+    # updates) are still to be made, which the session's runs wait for (offloop.py)
+    later = {"on": False, "since": 0.0, "building": False, "views": len(steps)}
 
     def schedule():
         if later["on"]:
@@ -388,13 +390,19 @@ def _in_turns(steps, below_the_fold=()):
         if later["on"] and runs_in_flight() and time.monotonic() - later["since"] < BELOW_THE_FOLD_MAX_WAIT_S:
             schedule()
             return
-        await off_loop(doc, pending.pop(0))
+        later["building"] = True
+        hold_runs = later["views"] > 0
+        later["views"] -= 1
+        try:
+            await off_loop(doc, pending.pop(0), hold_runs=hold_runs)
+        finally:
+            later["building"] = False
         later["since"] = time.monotonic()
         if pending:
             schedule()
 
     def drawn():
-        idle = not pending
+        idle = not pending and not later["building"]  # else the chain under way goes on with them
         pending.extend(below_the_fold)
         later.update(on=True, since=time.monotonic())
         if idle and pending:

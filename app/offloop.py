@@ -15,8 +15,12 @@ from panel.io.state import set_curdoc
 import heap
 
 # threads of their own: in the pool of asyncio.to_thread, 20 pages opening at once would make the
-# runs' solver steps (state.py) wait for a free thread
-_builders = concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="wispsim-page")
+# runs' solver steps (state.py) wait for a free thread. A part takes a free one before it holds its
+# session's runs, not while it is queued
+BUILDERS = 2
+NO_THREAD = -1
+_builders = concurrent.futures.ThreadPoolExecutor(max_workers=BUILDERS, thread_name_prefix="wispsim-page")
+_free = asyncio.Semaphore(BUILDERS)
 _idle = weakref.WeakKeyDictionary()  # document -> asyncio.Event, set while no part of its page is being built
 
 
@@ -27,36 +31,45 @@ def idle_event(doc) -> asyncio.Event:
     return _idle[doc]
 
 
-async def off_loop(doc, step):
+async def off_loop(doc, step, hold_runs=True):
     """Run ``step`` (a part of the page) in a worker thread, holding the session's document lock
     (a Bokeh session callback) and its events: the loop meanwhile answers every other session, the
     GIL passing between the threads every millisecond (gil.py), instead of waiting for the part's
     models to be made (90-150 ms of CPU each, stretched 2-3x on a loaded machine). Nothing else may
-    change the document meanwhile: the browser's messages wait for the lock, the session's runs
-    for it (``AppState.ready``), and Panel defers to the loop any change made from another thread than the
-    document's; so the thread is made the document's for that time, and counted as connected,
+    change the document's models meanwhile: the browser's messages wait for the lock, and Panel
+    defers to the loop, after the part, any change made from another thread than the document's;
+    so the thread is made the document's for that time, and counted as connected,
     which Panel otherwise requires before it changes models directly (the events are held and
     sent from the loop after the part, as patches if the browser has pulled the page). The held
-    events are released on the loop: Bokeh's current-document stack is global, not per thread."""
-    owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
-    idle = idle_event(doc)
-    idle.clear()
-    doc.hold("combine")
+    events are released on the loop: Bokeh's current-document stack is global, not per thread.
 
+    With ``hold_runs`` the session's runs also wait for the part (``AppState.ready``): the parts
+    that make the views a run updates (the plots, the 3D view). A part below the fold does not
+    hold them: what a run changes there goes through Panel (deferred) or into held events. With
+    every part holding them, 20 sessions' update p95 was 1.8 and 2.9 s in two runs, without 1.6,
+    1.6 and 1.6 s in three (benchmarks/load_test.py, load average 4-6)."""
     def work():
         pn.state._thread_id_[doc] = threading.get_ident()
         pn.state._connected[doc] = True
         with set_curdoc(doc):
             step()
 
-    try:
-        with heap.building():
-            await asyncio.get_running_loop().run_in_executor(_builders, contextvars.copy_context().run, work)
-    finally:
-        pn.state._thread_id_[doc] = owner
-        if connected is None:
-            pn.state._connected.pop(doc, None)
-        else:
-            pn.state._connected[doc] = connected
-        doc.unhold()
-        idle.set()
+    async with _free:
+        owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
+        idle = idle_event(doc)
+        if hold_runs:
+            idle.clear()
+        doc.hold("combine")
+        # no thread's until the worker takes it: from here Panel defers the loop's changes too
+        pn.state._thread_id_[doc] = NO_THREAD
+        try:
+            with heap.building():
+                await asyncio.get_running_loop().run_in_executor(_builders, contextvars.copy_context().run, work)
+        finally:
+            pn.state._thread_id_[doc] = owner
+            if connected is None:
+                pn.state._connected.pop(doc, None)
+            else:
+                pn.state._connected[doc] = connected
+            doc.unhold()
+            idle.set()
