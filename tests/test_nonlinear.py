@@ -656,6 +656,19 @@ def test_linearised_root_moment_is_the_linearised_eq52():
         assert np.max(np.abs(got - want)) < 1e-7 * scale, i  # measured 2e-10
 
 
+def test_fd_linearisation_follows_the_exact_chain_during_a_spin_up():
+    """linearisation = "fd" (J of the exact right-hand side at the segment's start, here 0.3 rise
+    times into a spin-up) from a deflected state, against the truth's integration of the exact chain."""
+    n, L = 3, 4.0
+    ch, Os, sc, inputs, rise = _spinup_chain(n, L)
+    y0 = 0.2 * _deflected_chain()[5]
+    t = np.array([0.3, 0.32, 0.35]) * rise
+    U, Ud = ec.simulate_nonlinear(ch, inputs, y0[: 2 * n], y0[2 * n :], t, rtol=1e-10, atol=1e-13)
+    Y = Model(sc, tol=1e-8, linearisation="fd").propagate(y0, n, t)
+    off = np.max(np.abs(Y[:, : 2 * n] - U)) / np.max(np.abs(U))
+    assert off < 5e-11, off  # measured 1.8e-11
+
+
 def test_exponential_weights_are_the_phi_functions():
     """phi_1..phi_3 of the exponential integrator against their integral definition
     phi_k(z) = int_0^1 e^((1-s) z) s^(k-1)/(k-1)! ds (Gauss-Legendre, 200 nodes), phi_0 = e^z: in the
