@@ -4,7 +4,7 @@ oscillator and sorted by scaling power inside), the blocked propagation against 
 import numpy as np
 from scipy.linalg import expm
 
-from wispsim.integrate import exponentials, expm_batch, propagate, settled_runs
+from wispsim.integrate import exponentials, expm_batch, propagate, settled_runs, step_nodes
 
 
 def _exponents(rng, count, modes):
@@ -59,3 +59,16 @@ def test_settled_steps_are_grouped_by_length_and_the_others_kept_apart():
     assert [h[starts[r]] for r in run] == h.tolist()  # every step gets a propagator of its own length
     everything, each = settled_runs(h, len(h))
     assert everything.tolist() == each.tolist() == list(range(len(h)))
+
+
+def test_step_nodes_are_the_output_times_and_the_breakpoints_between_them_subdivided():
+    """The nodes hold every output time and every breakpoint strictly between the first and last
+    output (none, one, one in the last gap, several with duplicates), none outside them, increasing,
+    no step longer than the cap."""
+    t = np.arange(0.0, 10.5, 1.0)
+    outside = [-1.0, 0.0, 10.0, 12.0]
+    for inside in ([], [3.25], [9.7], [7.7, 3.25, 7.7]):
+        nodes = step_nodes(t, np.array(inside + outside), 0.6)
+        assert set(t) | set(inside) <= set(nodes)
+        assert nodes[0] == 0.0 and nodes[-1] == 10.0
+        assert np.all(np.diff(nodes) > 0) and np.diff(nodes).max() <= 0.6
