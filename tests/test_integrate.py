@@ -1,10 +1,13 @@
 """The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
 oscillator and sorted by scaling power inside), the blocked propagation against the plain product."""
 
+import warnings
+
 import numpy as np
 from scipy.linalg import expm
 
-from wispsim.integrate import exponentials, expm_batch, propagate, settled_runs, step_nodes
+from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, exponentials, expm_batch, length_limited, propagate,
+                              settled_runs, step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -72,3 +75,24 @@ def test_step_nodes_are_the_output_times_and_the_breakpoints_between_them_subdiv
         assert set(t) | set(inside) <= set(nodes)
         assert nodes[0] == 0.0 and nodes[-1] == 10.0
         assert np.all(np.diff(nodes) > 0) and np.diff(nodes).max() <= 0.6
+    assert np.array_equal(step_nodes(t, np.zeros(0), 1.0), t)  # a gap equal to the cap is one step
+
+
+def test_length_limited_steps_follow_the_length_timescale_at_both_ends():
+    """l(t) = 20 - 10 cos(t / 5), from rest: each gap of the given nodes split into steps no longer
+    than min(l) / max(|l'|) at the gap's two ends over STEPS_PER_LENGTH_TIMESCALE, speeding up and
+    slowing down, the given nodes kept; at rest (l' = 0 at every node) the nodes unchanged, without
+    a division warning."""
+    def kinematics(t):
+        return 20 - 10 * np.cos(t / 5), 2 * np.sin(t / 5), 0.4 * np.cos(t / 5)
+
+    given = np.linspace(0.0, 30.0, 7)
+    nodes = length_limited(given, kinematics)
+    length, speed, _ = kinematics(given)
+    limit = np.minimum(length[:-1], length[1:]) / np.maximum(abs(speed[:-1]), abs(speed[1:]))
+    gap = np.searchsorted(given, nodes[:-1], side="right") - 1
+    assert set(given) <= set(nodes) and np.all(np.diff(nodes) <= limit[gap] / STEPS_PER_LENGTH_TIMESCALE * (1 + 1e-12))
+    assert len(nodes) > 3 * len(given)  # the check is not trivial
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.array_equal(length_limited(given, lambda t: (np.full_like(t, 20.0), 0 * t, 0 * t)), given)
