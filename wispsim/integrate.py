@@ -283,7 +283,8 @@ def apply_switches(tb, E, stage, switch_after):
 def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=1e-13, method="DOP853"):
     """Reference path: DOP853 per stage. ``segments``: list of (t_start, t_end, n, switch_at_end).
 
-    Returns states at t_out (after a switch at a coinciding time, as the fast path does).
+    Returns states at t_out (after a switch at a coinciding time, as the fast path does: the next
+    stage's segment starts there, from the re-projected state, and writes that output last).
     """
     nu = tb.nu
     out = np.full((len(t_out), 2 * nu + 1), np.nan)
@@ -304,7 +305,5 @@ def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=
         if switch:
             P = tb.up[n - 1] if switch > 0 else tb.down[n - 1]
             y = np.concatenate([P @ y[:nu], P @ y[nu:]])
-            at_end = np.isclose(t_out, tb_, rtol=0, atol=1e-12)
-            out[at_end, : 2 * nu] = y
     out[:, 2 * nu] = 1.0
     return out
