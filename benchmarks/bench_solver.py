@@ -242,7 +242,7 @@ def write_docs(report):
               "1/200 of the length timescale l/|l_dot| and at most 40 rad of phase of the fastest kept mode), "
               "balances each exponent per oscillator, exponentiates only a few steps of each smooth piece "
               "(interpolating the rest) and the settled steps once per length, and forms the states in blocks of "
-              "32 steps; a plane that stays at rest (a spin "
+              "32 steps; runs that differ only in the spin share their step grid; a plane that stays at rest (a spin "
               "normal to the boom, as in Figs. 1 and 2) is left out (docs/model.md, 'Numerical integration'); "
               "modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
               "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "
