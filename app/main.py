@@ -376,9 +376,7 @@ def _in_turns(steps, below_the_fold=()):
             step()
         return
     pending = list(steps)
-    # building: a step popped, not yet done; views: how many of ``steps`` (the views a run
-    # updates) are still to be made, which the session's runs wait for (offloop.py)
-    later = {"on": False, "since": 0.0, "building": False, "views": len(steps)}
+    later = {"on": False, "since": 0.0, "building": False}  # building: a step popped, not yet done
 
     def schedule():
         if later["on"]:
@@ -391,10 +389,8 @@ def _in_turns(steps, below_the_fold=()):
             schedule()
             return
         later["building"] = True
-        hold_runs = later["views"] > 0
-        later["views"] -= 1
         try:
-            await off_loop(doc, pending.pop(0), hold_runs=hold_runs)
+            await off_loop(doc, pending.pop(0))
         finally:
             later["building"] = False
         later["since"] = time.monotonic()

@@ -31,7 +31,7 @@ def idle_event(doc) -> asyncio.Event:
     return _idle[doc]
 
 
-async def off_loop(doc, step, hold_runs=True):
+async def off_loop(doc, step):
     """Run ``step`` (a part of the page) in a worker thread, holding the session's document lock
     (a Bokeh session callback) and its events: the loop meanwhile answers every other session, the
     GIL passing between the threads every millisecond (gil.py), instead of waiting for the part's
@@ -42,12 +42,9 @@ async def off_loop(doc, step, hold_runs=True):
     which Panel otherwise requires before it changes models directly (the events are held and
     sent from the loop after the part, as patches if the browser has pulled the page). The held
     events are released on the loop: Bokeh's current-document stack is global, not per thread.
-
-    With ``hold_runs`` the session's runs also wait for the part (``AppState.ready``): the parts
-    that make the views a run updates (the plots, the 3D view). A part below the fold does not
-    hold them: what a run changes there goes through Panel (deferred) or into held events. With
-    every part holding them, 20 sessions' update p95 was 1.8 and 2.9 s in two runs, without 1.6,
-    1.6 and 1.6 s in three (benchmarks/load_test.py, load average 4-6)."""
+    The session's runs wait for the part too (``AppState.ready``): with parts below the fold not
+    holding them, Panel logged updates made from the loop while the part's thread owned the
+    document (benchmarks/load_test.py, 5-40 errors in some runs)."""
     def work():
         pn.state._thread_id_[doc] = threading.get_ident()
         pn.state._connected[doc] = True
@@ -57,8 +54,7 @@ async def off_loop(doc, step, hold_runs=True):
     async with _free:
         owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
         idle = idle_event(doc)
-        if hold_runs:
-            idle.clear()
+        idle.clear()
         doc.hold("combine")
         # no thread's until the worker takes it: from here Panel defers the loop's changes too
         pn.state._thread_id_[doc] = NO_THREAD

@@ -7,7 +7,8 @@ reference, `panel serve benchmarks/minimal_app.py` (one slider, one 2,000-point 
 measures page opens in the same run, alternating the two apps: navigation -> the page drawn (the
 Bokeh document idle; for the dashboard also Fig. 1's summary and the 3D view's boom), on the page's
 clock. Meanwhile a separate process asks each server for `/liveness` every 50 ms: the longest answer
-is how long any other user's request waits while a page opens. A second round of dashboard opens
+is how long any other user's request waits while a page opens (also reported: their p95, how many
+took over 0.3 s, and the longest during the first page open after the server started). A second round of dashboard opens
 runs while two other sessions (bokeh.client) change ω₁ every second.
 
 Then it opens the dashboard once more and measures, from the user's input event:
@@ -99,28 +100,33 @@ class LivenessProbe:
         self.stop_file = tmp / f"stop-{name}"
         self.proc = subprocess.Popen([sys.executable, "-c", LIVENESS_PROBE, f"http://127.0.0.1:{port}/liveness",
                                       str(self.stop_file)], stdout=subprocess.PIPE, text=True)
-        self.windows: list[tuple[float, float]] = []
+        self.windows: dict[str, list[tuple[float, float]]] = {}
 
-    def during(self):
+    def during(self, key="opens"):
         """Context manager marking a page open: only answers overlapping these windows count."""
-        probe = self
+        windows = self.windows.setdefault(key, [])
 
         class _W:
             def __enter__(self):
                 self.t0 = time.time()
 
             def __exit__(self, *exc):
-                probe.windows.append((self.t0, time.time()))
+                windows.append((self.t0, time.time()))
 
         return _W()
 
     def finish(self) -> dict:
+        """Per key of ``during``: the longest answer, how many, their p95, how many over 0.3 s."""
         self.stop_file.touch()
         rows = json.loads(self.proc.communicate(timeout=60)[0] or "[]")
-        inside = [d for t, d, ok in rows if any(a - 0.05 <= t + d and t <= b for a, b in self.windows)]
-        return {"max_s": max(inside, default=float("nan")), "n": len(inside),
-                "failed": sum(1 for _, _, ok in rows if not ok),
-                "p95_s": statistics.quantiles(inside, n=20)[-1] if len(inside) >= 20 else float("nan")}
+        out = {}
+        for key, windows in self.windows.items():
+            inside = [d for t, d, ok in rows if any(a - 0.05 <= t + d and t <= b for a, b in windows)]
+            out[key] = {"max_s": max(inside, default=float("nan")), "n": len(inside),
+                        "over_s": sum(d > 0.3 for d in inside),
+                        "failed": sum(1 for _, _, ok in rows if not ok),
+                        "p95_s": statistics.quantiles(inside, n=20)[-1] if len(inside) >= 20 else float("nan")}
+        return out
 
 
 def start_minimal_server(port: int, log_path: Path) -> subprocess.Popen:
@@ -139,8 +145,9 @@ def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> 
     probes = {"dashboard": LivenessProbe(port, tmp, "dashboard"), "minimal": LivenessProbe(minimal_port, tmp, "minimal")}
     times = {"dashboard": [], "minimal": []}
     try:
-        for name, u in (("minimal", minimal_url), ("dashboard", url)):  # warm-up: browser cache, imports
-            open_page(browser, u, probe=False, dashboard=name == "dashboard")[0].close()
+        for name, u in (("minimal", minimal_url), ("dashboard", url)):  # warm-up: browser cache
+            with probes[name].during("first"):
+                open_page(browser, u, probe=False, dashboard=name == "dashboard")[0].close()
         for _ in range(opens):
             for name, u in (("minimal", minimal_url), ("dashboard", url)):
                 with probes[name].during():
@@ -149,7 +156,8 @@ def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> 
                 page.close()
     finally:
         live = {k: p.finish() for k, p in probes.items()}
-    out = {"open_s": times, "liveness": live, "load_during_opens": os.getloadavg()[0]}
+    out = {"open_s": times, "liveness": {k: v["opens"] for k, v in live.items()},
+           "liveness_first": {k: v["first"] for k, v in live.items()}, "load_during_opens": os.getloadavg()[0]}
 
     lt.import_panel_models()
     lt.import_app_models(ROOT / "app")
@@ -172,7 +180,7 @@ def measure_opens(browser, url, minimal_url, port, minimal_port, tmp, opens) -> 
             busy_times.append(s)
             page.close()
     finally:
-        out["liveness_busy"] = busy.finish()
+        out["liveness_busy"] = busy.finish()["opens"]
         for d in drivers:
             d.close()
         for d in drivers:
@@ -289,23 +297,29 @@ def _med(xs, unit="s"):
 
 def open_rows(report):
     d, m = report["open_s"]["dashboard"], report["open_s"]["minimal"]
-    lv, lb = report["liveness"], report["liveness_busy"]
+    lv, lb, lf = report["liveness"], report["liveness_busy"], report["liveness_first"]
     ratio = statistics.median(d) / statistics.median(m)
     return [
         ("page open, minimal Panel app (one slider, one 2,000-point line): navigation -> drawn", _med(m)),
         ("page open, dashboard (navigation -> Fig. 1 computed and drawn, 3D view included)", _med(d)),
         ("dashboard / minimal app, medians", f"{ratio:.2f}×"),
-        ("longest `/liveness` answer while a dashboard page opens",
-         f"{1000 * lv['dashboard']['max_s']:.0f} ms ({lv['dashboard']['n']} requests)"),
-        ("the same while a minimal-app page opens (its own server)",
-         f"{1000 * lv['minimal']['max_s']:.0f} ms ({lv['minimal']['n']} requests)"),
+        ("longest `/liveness` answer while a dashboard page opens", _live(lv["dashboard"])),
+        ("the same while a minimal-app page opens (its own server)", _live(lv["minimal"])),
+        ("the same during the first page open after each server started (dashboard / minimal app)",
+         f"{1000 * lf['dashboard']['max_s']:.0f} ms / {1000 * lf['minimal']['max_s']:.0f} ms"),
         ("dashboard page open while two other sessions change ω₁ every second", _med(report["open_busy_s"])),
         ("longest `/liveness` answer then",
-         f"{1000 * lb['max_s']:.0f} ms ({lb['n']} requests; the other sessions' updates: "
+         f"{_live(lb)[:-1]}; the other sessions' updates: "
          + (f"median {1000 * statistics.median(report['busy_updates']):.0f} ms, "
             f"max {1000 * max(report['busy_updates']):.0f} ms, n = {len(report['busy_updates'])})"
             if report["busy_updates"] else "none)")),
     ]
+
+
+def _live(probe):
+    over = probe["over_s"]
+    return (f"{1000 * probe['max_s']:.0f} ms ({probe['n']} requests, p95 {1000 * probe['p95_s']:.0f} ms, "
+            f"{over} over 300 ms)")
 
 
 def _stats(runs, key):
@@ -361,31 +375,38 @@ def write_docs(report):
               "server process and then answered from memory (the solver is deterministic); the plot lines carry "
               "no selection and mute glyph copies (nothing is selected or muted), and the overlay lines (pins, "
               "the nonlinear check, the continuous beam) are made when first drawn; the page does not load MathJax "
-              "(1.8 MB of script; Panel adds it for any HTML pane, and these never typeset maths). The session "
-              "is built in parts, one per turn of the server's event loop, so that other sessions' requests are "
-              "answered in between (Bokeh builds a session's models on the event loop): first the template with "
-              "the preset, then the Spin card with the tabs and the summary, the plots and the 3D view, which the "
+              "(1.8 MB of script; Panel adds it for any HTML pane, and these never typeset maths). Bokeh 3.9.2 "
+              "worked out the default of every property of a model it serialized and then dropped it: the "
+              "browser's pull of a page took 86 ms of CPU, now 15 ms for the same message, and Bokeh's "
+              "callback-signature diagnostics are off (app/panel_patches.py). Panel 1.9.4 dropped the changes "
+              "made between the browser's pull and its rendered report, so parts built then never arrived: a "
+              "session now counts as connected from the pull (app/panel_patches.py).",
+              "", "How other sessions are kept answered while a page opens (the `/liveness` rows): Bokeh builds "
+              "a session's models on the server's event loop, and nothing else is answered meanwhile. The page "
+              "request now builds only the template; the page's contents are built in parts (the first with the "
+              "preset, the Spin card, the tabs and the summary, then the plots, then the 3D view, which the "
               "browser pulls and draws; once Panel's onload reports the page drawn, the Deployment and Model "
-              "cards (five fields per turn), the compare buttons, the Limits and Files cards and the collapsed "
-              "Advanced card follow, 30 ms apart and each after the runs of the server's sessions under way "
-              "(waiting 1 s at most); the Advanced card's inputs are made when it is first opened (these parts "
-              "are what the page open above does not wait for; the Deployment card starts above the fold and "
-              "appears a moment after the first paint). Bokeh 3.9.2 worked out the default of every property of "
-              "a model it serialized and then dropped it: the browser's pull of a page took 86 ms of CPU, now 15 "
-              "ms for the same message, and Bokeh's callback-signature diagnostics are off (app/panel_patches.py; "
-              "together with the parts, a session's build went from ~0.7 to ~0.5 s of server CPU). "
-              "Panel 1.9.4 dropped the changes made between the browser's pull and its "
-              "rendered report, so parts built then never arrived: a session now counts as connected from the "
-              "pull (app/panel_patches.py). A full garbage collection holds the loop too: the imported modules "
-              "and each session's page once built are frozen out of the collector, and what closed sessions "
-              "leave is collected when no session is left or every 20 closed (app/heap.py); Panel's extra "
-              "collection after closed sessions is not run. The minimal app's own server also answers "
-              "`/liveness` late while its page opens, on a loaded machine: that part is Bokeh's and the machine's "
-              "(Chromium, on the same two cores, takes most of them while a page loads). On the server, after the "
-              "first page no turn of the event loop took more than ~70 ms of CPU while pages opened (each "
-              "callback timed, sessions opened one after another: the session's first part with Panel's "
-              "template, the pull, a card's five fields); the longest `/liveness` answers above are such turns "
-              "stretched several times on a machine whose two cores the browser and other work share.",
+              "cards five fields at a time, the compare buttons, the Limits and Files cards and the collapsed "
+              "Advanced card, each after the runs of the server's sessions under way, 1 s at most), and each "
+              "part is made in a worker thread while the loop answers everyone else: the thread holds the "
+              "session's document lock and its events, which the loop sends once the part is made ("
+              "app/offloop.py); the session's own runs wait for the part under way (`AppState.ready`). The "
+              "Library and Sweep "
+              "tabs are built the same way when first shown. Made on the loop, the parts held it for up to 150 ms "
+              "of CPU each and the page request for up to 200 ms (each callback timed), 150-330 ms of wall time "
+              "on this machine at load 3-5; the page request, the template only, now takes 65-90 ms. The first "
+              "page of a fresh server no longer imports the dashboard's modules and solves its preset on the "
+              "loop (about a second): the server does that when it starts (app/app_hooks.py). A full garbage "
+              "collection holds the loop too: the imported modules and each session's page once built are frozen "
+              "out of the collector, and what closed sessions leave is collected when no session is left or "
+              "every 20 closed, at a moment when no page is being built and no run is under way (5 s at most; "
+              "app/heap.py); Panel's extra collection after closed sessions is not run. The minimal app's own "
+              "server also answers `/liveness` late while its page opens on a loaded machine: there the page "
+              "request builds the whole page on the loop (95-170 ms of CPU), and Chromium, on the same two cores, "
+              "takes most of them while a page loads. Measured alternating with the code before these changes "
+              "(`--open-only`, two runs of each, load average 4.9-6.7): the longest `/liveness` answer while a "
+              "dashboard page opens was 430 and 420 ms before, 130 and 202 ms after; with two other sessions "
+              "busy, 423 and 460 ms before, 143 and 164 ms after.",
               "", "Where the time of an update goes: the server's part is in the table; the rest is the websocket "
               "messages and the browser drawing the summary, the three Bokeh plots and the 3D view. The 3D view is "
               "a 2D-canvas drawing (app/beam3d.js): with plotly's WebGL scene, software rendering on a machine "

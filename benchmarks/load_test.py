@@ -601,6 +601,13 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "window worth showing) is ready, and the parts of a page below the fold wait for the runs under way "
         "(at most 1 s each); before, every solver window of every run waited its turn on the event loop "
         "behind the pages still being built, and that round's updates took 2-3 s.",
+        "- Each part of a page is made in one of two worker threads (app/offloop.py) while the event loop "
+        "answers the other sessions; a session's own runs wait for its part under way.",
+        "- Measured alternating with the code before the parts moved to worker threads (`--procs 1`, load "
+        "average 3.2-5.3): p95 1.15 and 2.03 s before, 1.78 and 2.86 s after, p50 0.21-0.22 s before, "
+        "0.17-0.18 s after. A session's own runs wait for its part under way, which the other threads slow. "
+        "Parts below the fold that did not hold them gave 1.6 s (three runs), but Panel then logged "
+        "updates made from the event loop while a part's thread owned the document: not kept.",
         "- One process runs every session's Python (building pages, validating, serialising updates) on one "
         "event loop, and the solver in threads that share its interpreter lock: it uses at most about one "
         "core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
