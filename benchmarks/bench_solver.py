@@ -42,6 +42,7 @@ def deviation(a, b):
 
 FRONTIER_LINKS = (5.0, 2.0, 1.0, 0.5, 0.25)
 FRONTIER_MODES = (2, 4, 6, 8, 12)
+FRONTIER_PROCESSES = 3
 # the beam's step grid is shared by runs with the same deployment (a slider's spin moves, a
 # sweep's rows); this row makes it afresh each run, as a new deployment does
 FRESH_GRID = "nu = 4, step grid made afresh"
@@ -172,11 +173,17 @@ def main():
     ei, ej = fig1.bending_stiffness
     t_tab, _ = best_of(lambda: build_tables(0.3644, ei, ej, 0.5, 8, 299), 3)
     report["tables_n299_nu8_s"] = t_tab
-    # in a fresh process, like the allocator's figures: after the reference runs above the heap's
-    # layout changes a warm run's time by up to 40 % (measured)
+    # in fresh processes, like the allocator's figures: after the reference runs above the heap's
+    # layout changes a warm run's time by up to 40 % (measured); and the best of FRONTIER_PROCESSES
+    # of them per row: one process's row was 1.5-1.7x another's on this shared machine
     cmd = [sys.executable, __file__, "--frontier-only"] + (["--quick"] if args.quick else [])
-    fresh = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
-    report["frontier"], report["frontier_converged"] = fresh["rows"], tuple(fresh["converged"])
+    runs = [json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout)
+            for _ in range(1 if args.quick else FRONTIER_PROCESSES)]
+    rows = runs[0]["rows"]
+    for row in rows:
+        row["ms"] = min(r["ms"] for run in runs for r in run["rows"] if r["setting"] == row["setting"]
+                        and r["model"] == row["model"])
+    report["frontier"], report["frontier_converged"] = rows, tuple(runs[0]["converged"])
     report["allocator"] = allocator_effect_fresh(args.quick)
     report["frontier_load"] = os.getloadavg()[0]
 
@@ -258,7 +265,7 @@ def frontier_section(report) -> list[str]:
     y_conv, m_conv = report["frontier_converged"]
     out = ["", "## Accuracy against time: the chain and the continuous beam (Fig. 1)", "",
            "Each model alone (`wispsim.models.chain`, `wispsim.models.beam`) with its summary (peaks, validity), warm, "
-           "in a fresh process (after the reference runs the heap's layout changes a run's time by up to 40 %), "
+           f"in fresh processes, the best of {FRONTIER_PROCESSES} (after the reference runs the heap's layout changes a run's time by up to 40 %), "
            "CPU time of the process (less sensitive to other jobs than wall time), best of N, in one run. Error of "
            f"the peak y1 and peak root moment against the converged beam (16 modes, 1 rad per step: y1 = {y_conv:.5f} m, "
            f"M = {m_conv:.4f} N m; the chain's own L -> 0 limit agrees within 0.2 %, `tests/test_beam.py`). "
