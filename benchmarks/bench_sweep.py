@@ -66,6 +66,8 @@ def identical_to_simulate(spec, df, k: int) -> bool:
 
 
 BREAK_BEGIN, BREAK_END = "<!-- chain_breakdown:begin -->", "<!-- chain_breakdown:end -->"
+GRID = ("step grid: nodes, stages, identical steps after the inputs settle, smooth pieces (made afresh, as "
+        "for a new deployment; the run below shares it with the runs before)")
 
 
 def chain_breakdown(reps: int = 20) -> str:
@@ -100,8 +102,7 @@ def chain_breakdown(reps: int = 20) -> str:
     parts = [
         ("scenario inputs and preparation (deployment plan, stages, tables from the cache)",
          lambda: chain.Prepared(ScenarioInputs(sc))),
-        ("step grid: nodes, stages, identical steps after the inputs settle, smooth pieces (made afresh; a run "
-         "that differs from an earlier one only in the spin shares it)",
+        (GRID,
          lambda: (chain.SHARED_STEPS.clear(), prep.steps())),
         ("step propagators: A(t) (Eqs. 18-20, 26) and Magnus exponentials at the pieces' nodes, the series between",
          lambda: chain._step_propagators(prep, grid)(0, len(starts))),
@@ -118,8 +119,9 @@ def chain_breakdown(reps: int = 20) -> str:
            f"{len(prep.t_out)} outputs; CPU ms, best of {reps}:", "",
            "| stage | CPU ms | share of the run |", "|---|---|---|"]
     rows.append(("the rest: trajectory array, Result, Python, caches cold when the stages run in one go",
-                 total - sum(ms for _, ms in rows)))
-    out += [f"| {name} | {ms:.2f} | {100 * ms / total:.0f} % |" for name, ms in rows]
+                 total - sum(ms for name, ms in rows if name != GRID)))
+    out += [f"| {name} | {ms:.2f} | {'not in the run: shared' if name == GRID else f'{100 * ms / total:.0f} %'} |"
+            for name, ms in rows]
     out.append(f"| whole run (model alone, with its summary) | {total:.2f} | 100 % |")
     return "\n".join(out)
 
