@@ -6,6 +6,7 @@ paper's chain), the structure of the equations (no x1 for omega along b1), Corio
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -90,6 +91,47 @@ def test_spinning_frequencies_match_the_rotating_fe_beam(length, nondim):
     w = spinning_frequencies(sc, length)
     assert w["n"] == 0
     np.testing.assert_allclose(w["spinning"][:6], fe, rtol=2e-4)  # measured <= 2.6e-5 (bar: 0.5 %)
+
+
+def test_spinning_frequencies_take_the_spin_at_t0_of_a_changing_table():
+    """A spin table whose rate doubles after t = 0: the beam's frequencies are those of the rotating
+    FE beam under the rate at t = 0, with no trace of the later one."""
+    EI, rho, length = cm.wisp_EI(), cm.WISP_RHO, 70.0
+    spin = 2.0 * math.sqrt(EI / (rho * length**4))
+    flap, lag = cm.rotating_frequencies(EI, rho, length, spin, 3, n_elements=60)
+    sc = wispsim.Scenario.from_dict({
+        "model": "continuum", "chain": {"modes": 8},
+        "spin": {"kind": "table", "table_t_s": [0.0, 1.0, 2.0],
+                 "table_omega_rad_s": [[spin, 0.0, 0.0], [2 * spin, 0.0, 0.0], [2 * spin, 0.0, 0.0]]},
+        "deployment": {"operation": "fixed", "initial_length_m": length, "hold_s": 10.0}})
+    w = spinning_frequencies(sc, length)
+    np.testing.assert_allclose(w["spinning"][:6], np.sort(np.concatenate([flap, lag])), rtol=2e-4)
+
+
+def test_a_whirl_between_the_planes_frequencies_is_reported_as_a_zero_frequency():
+    """EI != EJ spun about the boom's own axis between the two planes' first frequencies: the first
+    pair whirls unstably (the asymmetric rotor's band w_x^2 < w3^2 < w_y^2), reported as one 0 ahead
+    of the other, positive frequencies; outside the band none is 0."""
+    length, rho, EI, EJ = 150.0, cm.WISP_RHO, 3.0e4, 6.0e4
+    w_x, w_y = (1.875104**2 * math.sqrt(k / (rho * length**4)) for k in (EI, EJ))
+    for w3, zeros in ((math.sqrt((w_x**2 + w_y**2) / 2), 1), (0.5 * w_x, 0), (1.5 * w_y, 0)):
+        sc = wispsim.Scenario.from_dict({
+            "model": "continuum", "boom": {"EI_Nm2": EI, "EJ_Nm2": EJ}, "chain": {"modes": 4},
+            "spin": {"kind": "constant", "omega_rad_s": [0.0, 0.0, w3]},
+            "deployment": {"operation": "fixed", "initial_length_m": length, "hold_s": 10.0}})
+        w = spinning_frequencies(sc, length)["spinning"]
+        assert len(w) == 4 and np.count_nonzero(w == 0) == zeros, (w3, w)
+        assert np.all(w[zeros:] > 0) and np.all(np.diff(w) >= 0)
+
+
+def test_spinning_frequencies_are_asked_for_at_lengths_up_to_2000_m():
+    sc = wispsim.Scenario.from_dict({"model": "continuum", "deployment": {"operation": "fixed",
+                                                                          "initial_length_m": 50.0}})
+    assert spinning_frequencies(sc, 2000.0)["spinning"].size == 4
+    for length in (0.0, -1.0, 2000.5, math.nan, math.inf):
+        with pytest.raises(ValueError, match="^" + re.escape(f"--length: value {length!r} m is out of range "
+                                                             "(allowed 0 m < length <= 2000 m)") + "$"):
+            spinning_frequencies(sc, length)
 
 
 # --- deployment against the chain's own limit L -> 0 ------------------------------------------
