@@ -27,7 +27,7 @@ def case(name, overrides, timescales):
     prep = beam.Prepared(ScenarioInputs(wispsim.preset(name).with_overrides({"model": "continuum", **overrides})))
     steps = prep.steps()
     starts, t0, h = steps.starts, steps.t0, steps.h
-    exponents = beam.step_exponents(prep, steps.nodes, starts)
+    exponents = beam.step_exponents(prep, steps)
     own = exponentials(exponents(np.arange(len(starts), dtype=float)))
     rows = []
     for share in timescales:

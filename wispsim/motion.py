@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from .shared import SharedStore
+
 
 @dataclass(frozen=True)
 class SpinHistory:
@@ -66,16 +68,12 @@ class SpinHistory:
         return interp(tc), np.where(inside[..., None], interp.derivative()(tc), 0.0)
 
 
-_PCHIP_CACHE: dict = {}
+_PCHIP = SharedStore(64)  # interpolants by table
 
 
 def _pchip(t_bytes: bytes, w_bytes: bytes) -> PchipInterpolator:
-    key = (t_bytes, w_bytes)
-    interp = _PCHIP_CACHE.get(key)  # one lookup: another thread may clear the store between two
-    if interp is None:
+    def make():
         t = np.frombuffer(t_bytes)
-        interp = PchipInterpolator(t, np.frombuffer(w_bytes).reshape(t.size, 3), axis=0)
-        if len(_PCHIP_CACHE) > 64:
-            _PCHIP_CACHE.clear()
-        _PCHIP_CACHE[key] = interp
-    return interp
+        return PchipInterpolator(t, np.frombuffer(w_bytes).reshape(t.size, 3), axis=0)
+
+    return _PCHIP.get((t_bytes, w_bytes), make)

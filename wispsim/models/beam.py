@@ -174,26 +174,23 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
     a_ = len(act)
     full = prep.initial_state()
     s = np.concatenate([full[act], full[nu + act], [1.0]])
-    propagators = SmoothPropagators(step_exponents(prep, steps.nodes, steps.starts), steps.t0, steps.h,
-                                    pieces=steps.pieces)
+    propagators = SmoothPropagators(step_exponents(prep, steps), steps.t0, steps.h, pieces=steps.pieces)
     for progress, times, states in output_windows(t_out, steps.nodes, s, propagators, steps.run, chunk_points):
         q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
         q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
         yield progress, outputs(prep, times, q, qd, "fast")
 
 
-def step_exponents(prep: Prepared, nodes: np.ndarray, starts: np.ndarray):
-    """``exponents(position)`` of ``SmoothPropagators`` for the distinct steps starting at
-    nodes[starts]: the Magnus-4 exponents of Eq. B5 over the active coordinates."""
-    h = np.diff(nodes)
+def step_exponents(prep: Prepared, grid: StepGrid):
+    """``exponents(position)`` of ``SmoothPropagators`` for the grid's distinct steps: the Magnus-4
+    exponents of Eq. B5 over the active coordinates."""
 
     def exponents(position):
         k = np.floor(position).astype(int)
-        steps = starts[k]
-        hs = h[steps]
-        t0 = nodes[steps] + (position - k) * hs
+        hs = grid.h[k]
+        t0 = grid.t0[k] + (position - k) * hs
         sc = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
-        return magnus_exponents(prep.augmented(sc[: len(steps)]), prep.augmented(sc[len(steps) :]), hs)
+        return magnus_exponents(prep.augmented(sc[: len(k)]), prep.augmented(sc[len(k) :]), hs)
 
     return exponents
 

@@ -126,14 +126,12 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
 def _step_propagators(prep: Prepared, grid: StepGrid) -> SmoothPropagators:
     """The Magnus-4 propagators of the run's distinct steps (``SmoothPropagators``: pieces within a
     stage, between input breakpoints)."""
-    nodes, stage, starts = grid.nodes, grid.stage, grid.starts
-    h = np.diff(nodes)
+    stage = grid.stage[grid.starts]  # of each distinct step
 
     def exponents(position):
         k = np.floor(position).astype(int)
-        steps = starts[k]
-        n, hs = np.tile(stage[steps], 2), h[steps]
-        t0 = nodes[steps] + (position - k) * hs
+        n, hs = np.tile(stage[k], 2), grid.h[k]
+        t0 = grid.t0[k] + (position - k) * hs
         A = augmented_matrices(prep.moving, n, prep.inputs(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]), n),
                                prep.moving_zeta)
         return magnus_exponents(A[: len(k)], A[len(k) :], hs)
