@@ -726,3 +726,71 @@ def test_simulate_nonlinear_passes_its_options_and_reports_them(monkeypatch):
     assert runs["loose"]["rhs_evaluations"] < runs["tight"]["rhs_evaluations"]
     assert runs["dop_loose"]["steps"] == runs["dop_tight"]["steps"] == 0
     assert runs["dop_loose"]["rhs_evaluations"] < runs["dop_tight"]["rhs_evaluations"] / 2
+
+
+def test_a_trial_stage_that_folds_a_link_is_retried_at_a_quarter_step_down_to_1e9_of_the_segment():
+    """A trial stage that folds a link (NonlinearError) is retried with a quarter of the step until the
+    step is below 1e-9 of the segment's length (of 1 s, for a segment shorter than that); then the
+    folding is raised. From a folded state every trial's first stage folds, so the number of retries
+    follows from that rule alone: a first step of 1.5 * 4^10 of the bound, the 11th quarter (0.375 of
+    it) is the first below it, whatever the bound; on a 1 s segment from t = 2 s and on a 100 s one."""
+    n, L = 3, 2.0
+    sc = fixed_scenario(n, L, [0.0, 0.0, 0.0], hold=120.0, dt=1.0)
+    y0 = np.zeros(4 * n)
+    y0[n - 1] = 1.2 * L  # the root link past 90 degrees
+    message = r"^a link turned 90 degrees to the b3 axis: the chain folded \(far outside the range of any beam model\)$"
+    for a, b, bound in ((2.0, 3.0, 1e-9), (0.0, 100.0, 1e-7)):
+        m = Model(sc, h_first=1.5 * 4 ** 10 * bound)
+        exact = m.deriv
+        calls = []
+
+        def counted(t, y, n):
+            calls.append(t)
+            if len(calls) > 40:
+                raise AssertionError("the retries do not end")
+            return exact(t, y, n)
+
+        m.deriv = counted
+        with pytest.raises(NonlinearError, match=message):
+            m.propagate(y0, n, [a, 0.5 * (a + b), b])
+        assert m.n_rejected == 11 and m.n_steps == 0
+        assert calls == [a] * 12  # one evaluation per trial: each one's first stage, at the step's start
+
+
+def test_each_accepted_step_keeps_its_error_estimate_within_each_blocks_scale(monkeypatch):
+    """The step control: a step is accepted when its error estimate (the step minus its second-order
+    stage u4) is within, for the positions, 1e-3 rtol L + tol max|u|, and for the rates,
+    1e-3 rtol L omega_1 + tol max|u'| (omega_1 the chain's first frequency, here the truth's), each
+    block against its own scale. Recorded on every step tried; a step is accepted when the next one
+    starts later. A large deflection of the first mode (the rates' scale kept apart from the
+    positions'), and a start from rest under a small spin (deflections below 1e-5 L: the absolute
+    floor decides the first steps)."""
+    calls = []
+    exact_step = _Exponential.step
+
+    def recorded(self, f, t, eta, h):
+        out = exact_step(self, f, t, eta, h)
+        calls.append((t, self.to_physical(out[0]), self.to_physical(out[1])))
+        return out
+
+    monkeypatch.setattr(_Exponential, "step", recorded)
+    n, tol, rtol = 3, 1e-4, 1e-8
+    for L, spin, first_mode in ((4.0, [0.0, 0.0, 0.0], 0.3), (8.0, [1e-3, 0.0, 1e-3], 0.0)):
+        ch = ec.ChainParams(n, L, RHO, EI, EJ)
+        Ox, Px = ec.chain_frequencies(ch)[:2]
+        T = 2 * math.pi / Ox[0]
+        sc = fixed_scenario(n, L, np.array(spin) * Ox[0], hold=T, dt=T / 8)
+        y0 = np.zeros(4 * n)
+        y0[:n] = Px[:, 0] / np.abs(Px[:, 0]).max() * first_mode * L
+        calls.clear()
+        Model(sc, tol=tol, rtol=rtol).propagate(y0, n, np.linspace(0.0, 0.5 * T, 5))
+        worst = 0.0
+        for i, (t, new, est) in enumerate(calls):
+            if i + 1 < len(calls) and calls[i + 1][0] == t:
+                continue  # rejected: the next trial starts at the same time
+            floor = 1e-3 * rtol * L
+            ratios = (np.abs(est[: 2 * n]).max() / (floor + tol * np.abs(new[: 2 * n]).max()),
+                      np.abs(est[2 * n :]).max() / (floor * Ox[0] + tol * np.abs(new[2 * n :]).max()))
+            assert max(ratios) <= 1.0 + 1e-9, (L, t, ratios)
+            worst = max(worst, *ratios)
+        assert worst > 0.3, worst  # the control takes steps close to its bound: measured 0.75, 0.47
