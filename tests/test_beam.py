@@ -13,6 +13,7 @@ import pytest
 
 import wispsim
 from truths import continuum as cm
+from truths import exact_chain as ec
 from wispsim.beam_modes import cantilever_betas, eigenfunctions, integrals
 from wispsim.models import beam
 from wispsim.result import CSV_COLUMNS
@@ -430,3 +431,27 @@ def test_spin_about_the_beam_axis_splits_each_frequency_by_the_spin():
     f = spinning_frequencies(sc.with_overrides({"spin.omega_rad_s": [0.0, 0.0, w3]}), length)
     assert EI == EJ
     np.testing.assert_allclose(f["spinning"], np.sort(np.concatenate([Om - w3, Om + w3])), rtol=1e-9)
+
+
+@pytest.mark.parametrize("modes", [4, 2])
+def test_the_beams_steps_are_the_phase_rule_at_the_shorter_end_of_each_output_gap(modes):
+    """The fast path's step nodes: each output gap split into the fewest equal steps within
+    min(1 s, l^2 min(4 rad / Omega_hat, 1 rad / Omega_1)) while the length changes (l the shorter of
+    the gap's two lengths; Omega_hat, Omega_1 the fastest and the first kept mode at 1 m, beta^2
+    sqrt(EJ / rho) and beta_1^2 sqrt(EI / rho) from the textbook roots; the fastest mode's term binds
+    with two modes per plane, the first mode's with one), into 1 s steps in the hold. A slow extrusion
+    (the profile written again in the truth), where the length timescale never binds."""
+    sc = _short([DEG, 0.0, 0.1 * DEG]).with_overrides({"chain.modes": modes})
+    nodes = beam.Prepared(wispsim.inputs.ScenarioInputs(sc)).step_nodes()
+    EI, EJ, rho = sc.boom["EI_Nm2"], sc.boom["EJ_Nm2"], sc.boom["mass_per_length_kg_m"]
+    beta = _textbook_modes(modes // 2, np.zeros(1))[0]
+    omega_hat, omega_1 = beta[-1] ** 2 * math.sqrt(EJ / rho), beta[0] ** 2 * math.sqrt(EI / rho)
+    length = ec.smooth_profile(15.0, 30.0, 150.0)
+    t_out = np.arange(0.0, 171.0)
+    assert np.all(np.isin(t_out, nodes))
+    for a, b in zip(t_out[:-1], t_out[1:]):
+        shorter = min(length(a)[0], length(b)[0])
+        cap = min(1.0, shorter**2 * min(4.0 / omega_hat, 1.0 / omega_1)) if a < 150.0 else 1.0
+        inside = nodes[(nodes >= a) & (nodes <= b)]
+        assert len(inside) - 1 == math.ceil((b - a) / cap - 1e-9), (a, cap)
+        assert np.allclose(np.diff(inside), (b - a) / (len(inside) - 1), rtol=0, atol=1e-12)
