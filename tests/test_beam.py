@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -440,9 +441,13 @@ def test_the_beams_steps_are_the_phase_rule_at_the_shorter_end_of_each_output_ga
     the gap's two lengths; Omega_hat, Omega_1 the fastest and the first kept mode at 1 m, beta^2
     sqrt(EJ / rho) and beta_1^2 sqrt(EI / rho) from the textbook roots; the fastest mode's term binds
     with two modes per plane, the first mode's with one), into 1 s steps in the hold. A slow extrusion
-    (the profile written again in the truth), where the length timescale never binds."""
+    (the profile written again in the truth), where the length timescale never binds. Made afresh,
+    the grid divides by l_dot = 0 (at rest, in the hold) without a warning."""
     sc = _short([DEG, 0.0, 0.1 * DEG]).with_overrides({"chain.modes": modes})
-    nodes = beam.Prepared(wispsim.inputs.ScenarioInputs(sc)).step_nodes()
+    beam.SHARED_STEPS.clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        nodes = beam.Prepared(wispsim.inputs.ScenarioInputs(sc)).step_nodes()
     EI, EJ, rho = sc.boom["EI_Nm2"], sc.boom["EJ_Nm2"], sc.boom["mass_per_length_kg_m"]
     beta = _textbook_modes(modes // 2, np.zeros(1))[0]
     omega_hat, omega_1 = beta[-1] ** 2 * math.sqrt(EJ / rho), beta[0] ** 2 * math.sqrt(EI / rho)
