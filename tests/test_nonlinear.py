@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import re
 import time
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -794,3 +795,19 @@ def test_each_accepted_step_keeps_its_error_estimate_within_each_blocks_scale(mo
             assert max(ratios) <= 1.0 + 1e-9, (L, t, ratios)
             worst = max(worst, *ratios)
         assert worst > 0.3, worst  # the control takes steps close to its bound: measured 0.75, 0.47
+
+
+def test_a_diverging_step_names_its_stage_and_time_and_a_chain_at_rest_stays_at_rest():
+    """A step whose error is not finite (the right-hand side NaN) raises a NonlinearError with the
+    stage and the step's start time: from the segment's first step on, its start. A chain at rest
+    under no spin stays exactly at rest, its steps' error exactly zero, without a warning."""
+    n, L, omega, T, sc, y0 = _deflected_chain()
+    m = Model(sc)
+    m.deriv = lambda t, y, n: np.full_like(y, np.nan)
+    with pytest.raises(NonlinearError, match=f"^nonlinear integration diverged in stage n = {n} at t = 0.5 s$"):
+        m.propagate(y0, n, [0.5, 0.6, 0.7])
+    rest = Model(fixed_scenario(n, L, [0.0, 0.0, 0.0], hold=T, dt=T / 4))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Y = rest.propagate(np.zeros(4 * n), n, np.linspace(0.0, T, 5))
+    assert np.array_equal(Y, np.zeros((5, 4 * n))) and rest.n_rejected == 0
