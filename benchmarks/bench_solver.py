@@ -53,7 +53,7 @@ def converged_fig1():
     chain's L -> 0 limit agrees within 0.2 %, tests/test_beam.py)."""
     prep = beam.Prepared(ScenarioInputs(wispsim.preset("fig1").with_overrides({"model": "continuum", "chain.modes": 16})))
     prep.max_phase = 1.0
-    (_, r), = beam.fast_windows(prep, None)
+    (_, (r,)), = beam.fast_windows([prep], None)
     return r.summary["peak_tip_y_m"], r.summary["peak_root_moment_Nm"]
 
 

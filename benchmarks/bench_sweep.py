@@ -4,12 +4,15 @@ dashboard's 8 x 8 default sweep; optionally a 50 x 50 grid on 2 workers.
 
     .venv/bin/python benchmarks/bench_sweep.py [--rows 64] [--big] [--write-docs]
     .venv/bin/python benchmarks/bench_sweep.py --breakdown [--write-docs]   # one chain run, stage by stage
+    .venv/bin/python benchmarks/bench_sweep.py --batches [--write-docs]     # CPU per run by batch size
 
 Scenarios: Fig. 1 (15 -> 150 m extrusion, 600 s hold, 1 s outputs) over deployment duration
 600..1500 s x spin rate 0.25..2 deg/s. BLAS is pinned to one thread (as Dask does on its workers),
 so in-process is one core. CPU-seconds on Dask are those of every process (client, scheduler and
 workers), so the figure includes the distributed overhead. Every sweep row is checked against a
-one-by-one ``wispsim.simulate()`` of its scenario (bit for bit). ``--write-docs`` puts the table
+one-by-one ``wispsim.simulate()`` of its scenario (the largest relative deviation of its floats; a
+chunk's scenarios that differ only in the spin run as one batch, ``wispsim.simulate_batch``, whose
+BLAS products round a row differently with its place in the batch). ``--write-docs`` puts the table
 into docs/sweeps.md.
 """
 
@@ -56,13 +59,22 @@ def cpu_timed(fn, client=None):
     return t1 - t0, cpu() - c0, out
 
 
-def identical_to_simulate(spec, df, k: int) -> bool:
-    """Rows 0..k-1 of the sweep equal one-by-one simulate() summaries, bit for bit."""
+def deviation_from_simulate(spec, df, k: int) -> float:
+    """The largest relative deviation of rows 0..k-1 of the sweep from one-by-one simulate()
+    summaries (a flag that differs counts as 1)."""
+    worst = 0.0
     for row in range(min(k, spec.n_rows)):
         one = wispsim.simulate(spec.scenario(row)).summary
-        if any(df.loc[row, c] != one[c] for c in CHECK_COLUMNS):
-            return False
-    return True
+        for c in CHECK_COLUMNS:
+            a, b = float(df.loc[row, c]), float(one[c])
+            worst = max(worst, abs(a - b) / max(abs(b), 1e-300) if b else float(a != b))
+    return worst
+
+
+def frame_deviation(a, b) -> float:
+    """The largest relative deviation between two sweep tables' check columns."""
+    return max(float(((a[c].astype(float) - b[c].astype(float)).abs() / b[c].astype(float).abs().clip(1e-300)).max())
+               for c in CHECK_COLUMNS)
 
 
 BREAK_BEGIN, BREAK_END = "<!-- chain_breakdown:begin -->", "<!-- chain_breakdown:end -->"
@@ -84,7 +96,7 @@ def chain_breakdown(reps: int = 20) -> str:
     prep = chain.Prepared(ScenarioInputs(sc))
     grid = prep.steps()
     stage, switch_after, starts, run = grid.stage, grid.switch_after, grid.starts, grid.run
-    E = chain._step_propagators(prep, grid)(0, len(starts))[run]
+    E = chain._step_propagators([prep], grid)(0, len(starts))[run]
     s0 = prep.initial_state()
     res = chain.simulate(ScenarioInputs(sc))
 
@@ -105,12 +117,13 @@ def chain_breakdown(reps: int = 20) -> str:
         (GRID,
          lambda: (chain.SHARED_STEPS.clear(), prep.steps())),
         ("step propagators: A(t) (Eqs. 18-20, 26) and Magnus exponentials at the pieces' nodes, the series between",
-         lambda: chain._step_propagators(prep, grid)(0, len(starts))),
+         lambda: chain._step_propagators([prep], grid)(0, len(starts))),
         ("stage switches (Eqs. 21-25)",
          lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
-        ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep])),
-        ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs(prep, prep.moving, prep.moving_zeta, prep.t_out,
-                                                                   res.q[:, prep.coords], res.qdot[:, prep.coords], "fast")),
+        ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep][None])),
+        ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs([prep], prep.moving, prep.moving_zeta, prep.t_out,
+                                                                   res.q[:, None, prep.coords], res.qdot[:, None, prep.coords],
+                                                                   "fast")),
         ("summary (peaks, link rotation)", lambda: Result.summary.func(res) and Result.link_rotation.func(res)),
     ]
     total = best(lambda: chain.simulate(ScenarioInputs(sc)).summary)
@@ -123,6 +136,39 @@ def chain_breakdown(reps: int = 20) -> str:
     out += [f"| {name} | {ms:.2f} | {'not in the run: shared' if name == GRID else f'{100 * ms / total:.0f} %'} |"
             for name, ms in rows]
     out.append(f"| whole run (model alone, with its summary) | {total:.2f} | 100 % |")
+    return "\n".join(out)
+
+
+BATCH_BEGIN, BATCH_END = "<!-- batch_sizes:begin -->", "<!-- batch_sizes:end -->"
+
+
+def batch_sizes(sizes=(1, 2, 4, 8, 16), reps: int = 10) -> str:
+    """CPU per run of Fig. 1 runs that differ only in the spin rate, computed together in batches of
+    each size (each model's ``simulate_batch``, with its summary), against the same runs one by one
+    in the same loop."""
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models import beam, chain
+
+    out = ["| runs in a batch | chain L = 5 m, CPU ms per run | continuous beam, CPU ms per run |", "|---|---|---|"]
+    rows = {}
+    for module, model in ((chain, "linear"), (beam, "continuum")):
+        for size in sizes:
+            scenarios = [wispsim.preset("fig1").with_overrides(
+                {"model": model, "spin.omega_rad_s": [math.radians(0.25 + 1.75 * k / max(size - 1, 1)), 0.0, 0.0]})
+                for k in range(size)]
+
+            def batch():
+                return [r.summary for r in module.simulate_batch([module.Prepared(ScenarioInputs(s)) for s in scenarios])]
+
+            batch()
+            best = min(cpu_timed(batch)[1] for _ in range(reps))
+            rows.setdefault(size, {})[model] = best / size * 1e3
+    for size, by in rows.items():
+        base = rows[1]
+        out.append(f"| {size} | {by['linear']:.2f} ({base['linear'] / by['linear']:.2f}x) | "
+                   f"{by['continuum']:.2f} ({base['continuum'] / by['continuum']:.2f}x) |")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    out += ["", f"Best of {reps}; the factor is against a batch of one, the run alone; load average {load:.1f}."]
     return "\n".join(out)
 
 
@@ -142,7 +188,14 @@ def main() -> None:
     ap.add_argument("--big", action="store_true", help="also a 50 x 50 grid on the workers")
     ap.add_argument("--write-docs", action="store_true")
     ap.add_argument("--breakdown", action="store_true", help="only: where one Fig. 1 chain run's CPU goes")
+    ap.add_argument("--batches", action="store_true", help="only: CPU per run against the runs computed together")
     args = ap.parse_args()
+    if args.batches:
+        text = batch_sizes()
+        print(text)
+        if args.write_docs:
+            write_block(BATCH_BEGIN, BATCH_END, text)
+        return
     if args.breakdown:
         text = chain_breakdown()
         print(text)
@@ -160,8 +213,8 @@ def main() -> None:
         assert (df["status"] == "ok").all()
         res.setdefault("in-process, scenarios per CPU-second (1 core, best of 3)", {})[m] = f"{spec.n_rows / cpu:.0f}"
         res.setdefault("in-process, CPU ms per scenario", {})[m] = f"{cpu / spec.n_rows * 1e3:.1f}"
-        res.setdefault("rows bit for bit equal to one-by-one simulate() (first 8 checked)", {})[m] = \
-            str(identical_to_simulate(spec, df, 8))
+        res.setdefault("rows against one-by-one simulate(), largest relative deviation (first 16 checked)", {})[m] = \
+            f"{deviation_from_simulate(spec, df, 16):.0e}"
         one = [spec.scenario(r) for r in range(spec.n_rows)]  # the same scenarios
         _, cpu1, _ = cpu_timed(lambda: [wispsim.simulate(s).summary for s in one])  # each Result dropped once read
         res.setdefault("the same scenarios by simulate() one by one, CPU ms per scenario", {})[m] = \
@@ -181,7 +234,8 @@ def main() -> None:
             key = f"Dask {args.workers} workers, scenarios per CPU-second (all processes)"
             res.setdefault(key, {})[m] = f"{spec.n_rows / cpu:.0f}"
             res.setdefault(f"Dask {args.workers} workers, scenarios per wall second", {})[m] = f"{spec.n_rows / wall:.0f}"
-            res.setdefault("Dask rows equal to in-process rows", {})[m] = str(df.equals(local))
+            res.setdefault("Dask rows against in-process rows, largest relative deviation", {})[m] = \
+                f"{frame_deviation(df, local):.0e}"
             if args.big:
                 big = sw.parse_spec(grid_spec(2500, m))
                 wall50, cpu50, _ = cpu_timed(lambda: sw.sweep(big, scheduler=client), client)

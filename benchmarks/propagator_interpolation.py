@@ -27,13 +27,13 @@ def case(name, overrides, timescales):
     prep = beam.Prepared(ScenarioInputs(wispsim.preset(name).with_overrides({"model": "continuum", **overrides})))
     steps = prep.steps()
     starts, t0, h = steps.starts, steps.t0, steps.h
-    exponents = beam.step_exponents(prep, steps)
-    own = exponentials(exponents(np.arange(len(starts), dtype=float)))
+    exponents = beam.step_exponents([prep], steps)
+    own = exponentials(exponents(np.arange(len(starts), dtype=float), np.zeros(len(starts), int)))
     rows = []
     for share in timescales:
         P.PIECE_TIMESCALES = share
         props = P.SmoothPropagators(exponents, t0, h, np.isin(t0, prep.breaks), prep.coefficient_timescale(t0))
-        E = props(0, len(starts))
+        E = props(0, len(starts))[:, 0]
         worst = 0.0
         for a, b in zip(props.starts, props.ends):
             size = np.abs(own[a:b]).max(axis=0)

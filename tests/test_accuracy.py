@@ -120,7 +120,7 @@ def test_non_finite_state_stops_with_time_and_stage():
 
     prep.inputs = poisoned
     with pytest.raises(DivergenceError, match=r"t = 50\d(\.\d+)? s \(stage n = \d+\)"):
-        list(fast_windows(prep, None))
+        list(fast_windows([prep], None))
 
 
 
@@ -150,7 +150,7 @@ def test_a_divergence_names_the_step_where_it_happened_and_that_steps_stage():
         stage = plan.n_initial + int(np.sum(plan.switch_times <= x))
         message = f"non-finite state at t = {nodes[step + 1]:.6g} s (stage n = {stage})"
         with pytest.raises(DivergenceError, match="^" + re.escape(message) + "$"):
-            list(fast_windows(prep, 8))
+            list(fast_windows([prep], 8))
 
 
 def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
@@ -171,14 +171,14 @@ def test_the_fast_paths_interpolated_step_propagators_are_each_steps_own():
     prep = Prepared(ScenarioInputs(sc))
     grid = prep.steps()
     nodes, stage, run = grid.nodes, grid.stage, grid.run
-    propagators = _step_propagators(prep, grid)
+    propagators = _step_propagators([prep], grid)
     assert len(propagators.starts) > 5  # pieces interpolated: the check is not trivial
     first = np.flatnonzero(np.diff(run, prepend=-1))
     t0, h, n = nodes[first], np.diff(nodes)[first], np.tile(stage[first], 2)
     A = augmented_matrices(prep.moving, n, prep.inputs(np.concatenate([t0 + GAUSS[0] * h, t0 + GAUSS[1] * h]), n),
                            prep.moving_zeta)
     own = exponentials(magnus_exponents(A[: len(h)], A[len(h) :], h))
-    off = np.abs(propagators(0, len(first)) - own) / np.abs(own).max(axis=0).clip(1e-300)
+    off = np.abs(propagators(0, len(first))[:, 0] - own) / np.abs(own).max(axis=0).clip(1e-300)
     # measured 2.0e-13 of each entry's largest size (pieces of 0.15 of the coefficients' timescale;
     # 5.0e-15 with 0.1); nodes placed 0.1 % of a piece off give 2.8e-4
     assert off.max() < 5e-13, off.max()

@@ -59,7 +59,9 @@ def test_the_sweep_runs_on_the_worker_and_says_so(cluster):
     assert f"on Dask at {cluster.address}" in view.status.object and "6 / 6 scenarios" in view.status.object
     data = view.source.data
     assert all(s == "ok" for s in data["status"])
-    assert dict(zip(data["row"], data["ratio"])) == inprocess(spec)  # bit for bit: the same run_chunk
+    # the same run_chunk, in other chunks: the runs batched together differ, and with them BLAS's
+    # rounding (measured 2e-15 relative)
+    assert dict(zip(data["row"], data["ratio"])) == pytest.approx(inprocess(spec), rel=1e-12, abs=0)
     chunks = math.ceil(6 / min(sweep_view.DASK_CHUNK, math.ceil(6 / 4)))
     assert sum(cluster.executed().values()) - before == chunks  # counted by the worker itself
     view.select_row(5)  # a click still loads the cell's scenario

@@ -13,7 +13,7 @@ def _oscillator(frequency, force):
     (fractional) step positions, with a record of the positions asked for."""
     asked = []
 
-    def exponents(position):
+    def exponents(position, member=None):
         asked.extend(np.asarray(position).tolist())
         t = np.asarray(position, float) + 0.5
         X = np.zeros((len(t), 3, 3))
@@ -35,7 +35,7 @@ def test_smooth_coefficients_are_interpolated_to_round_off_from_a_few_steps():
     exponents, asked = _oscillator(lambda t: 2.0 / (1 + t / 800) ** 2, lambda t: 0.3 * np.sin(t / 150))
     exact = exponentials(exponents(np.arange(n)))
     asked.clear()
-    E = _propagators(exponents, n)(0, n)
+    E = _propagators(exponents, n)(0, n)[:, 0]
     assert np.abs(E - exact).max() < 1e-11 * np.abs(exact).max()
     assert len(set(asked)) < 0.2 * n  # the nodes and checks of a few pieces, not every step
 
@@ -45,7 +45,7 @@ def test_a_kink_inside_a_piece_is_caught_by_the_checks():
     n = 600
     exponents, _ = _oscillator(lambda t: 1.5 + 0.002 * np.abs(t - 300.2), lambda t: 0.1 + 0 * t)
     exact = exponentials(exponents(np.arange(n)))
-    E = _propagators(exponents, n)(0, n)
+    E = _propagators(exponents, n)(0, n)[:, 0]
     assert np.abs(E - exact).max() < 1e-11 * np.abs(exact).max()
 
 
@@ -54,16 +54,16 @@ def test_windows_get_the_same_propagators_as_one_call():
     n = 700
     exponents, _ = _oscillator(lambda t: 1.0 + 0.5 * np.cos(t / 200), lambda t: 0.2 + 0 * t)
     props = _propagators(exponents, n)
-    whole = props(0, n)
+    whole = props(0, n)[:, 0]
     cuts = [0, 37, 250, 251, 480, n]
-    windows = np.concatenate([props(a, b) for a, b in zip(cuts[:-1], cuts[1:])])
+    windows = np.concatenate([props(a, b)[:, 0] for a, b in zip(cuts[:-1], cuts[1:])])
     assert np.abs(windows - whole).max() <= 1e-15 * np.abs(whole).max()
 
 
 def test_short_runs_are_exponentiated_step_by_step():
     n = MIN_PIECE_STEPS - 1
     exponents, _ = _oscillator(lambda t: 1.0 + 0 * t, lambda t: 0 * t)
-    assert np.array_equal(_propagators(exponents, n)(0, n), exponentials(exponents(np.arange(n))))
+    assert np.array_equal(_propagators(exponents, n)(0, n)[:, 0], exponentials(exponents(np.arange(n))))
 
 
 def test_chebyshev_polynomials_are_cos_k_arccos():
@@ -133,7 +133,7 @@ def test_a_small_forcing_with_a_kink_is_not_drowned_by_the_large_entries():
     n = 400
     exponents, _ = _oscillator(lambda t: 1.0 + 0 * t, lambda t: 1e-9 * (1 + 0.5 * np.abs(t - 200.3) / 200))
     exact = exponentials(exponents(np.arange(n)))
-    E = _propagators(exponents, n)(0, n)
+    E = _propagators(exponents, n)(0, n)[:, 0]
     forced = exact[:, :2, 2]  # the response to the forcing (the column's last entry is the constant 1)
     assert np.abs(E[:, :2, 2] - forced).max() < 1e-6 * np.abs(forced).max()
 
@@ -152,7 +152,7 @@ def test_a_window_has_one_propagator_per_step_and_a_piece_of_the_least_length_is
     asked.clear()
     for lo, hi in ((3, MIN_PIECE_STEPS - 2), (MIN_PIECE_STEPS + 2, n), (0, n)):
         E = props(lo, hi)
-        assert E.shape == (hi - lo, 3, 3) and np.abs(E - exact[lo:hi]).max() < 1e-11
+        assert E.shape == (hi - lo, 1, 3, 3) and np.abs(E[:, 0] - exact[lo:hi]).max() < 1e-11
     assert asked == []
 
 

@@ -42,6 +42,13 @@ def cluster():
         yield c
 
 
+def assert_same_rows(a, b):
+    """Two runs of one sweep in different chunks: equal to round-off. A chunk's scenarios that
+    differ only in the spin are computed as one batch (``wispsim.simulate_batch``), and BLAS rounds
+    a row's products differently with its place in the batch: measured 2e-15 relative on Fig. 1."""
+    pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-12, atol=0)
+
+
 def write_spec(tmp_path, spec, name="spec.json"):
     path = tmp_path / name
     path.write_text(json.dumps(spec))
@@ -49,11 +56,11 @@ def write_spec(tmp_path, spec, name="spec.json"):
 
 
 # --- the Dask back end against the in-process one -------------------------------------------------
-def test_dask_results_equal_inprocess_exactly(cluster):
+def test_dask_results_equal_inprocess_to_round_off(cluster):
     local = sw.sweep(GRID, workers=0)
     remote = sw.sweep(GRID, scheduler=cluster.scheduler_address, chunk_size=2)  # 3 tasks over 2 workers
     assert len(local) == 6 and (local["status"] == "ok").all()
-    pd.testing.assert_frame_equal(local, remote, check_exact=True)
+    assert_same_rows(local, remote)
     # the table really is the sweep: axis values in grid order, metrics of the scenario at each row
     assert list(local["deployment.duration_s"]) == [700.0, 700.0, 1000.0, 1000.0, 1300.0, 1300.0]
     assert list(local["spin.rate_deg_s"]) == [0.5, 1.5] * 3
@@ -100,7 +107,7 @@ def test_a_client_that_is_not_the_default_runs_the_sweep_on_its_own(cluster):
             distributed.default_client()  # nothing to fall back on
         remote = sw.sweep(GRID, scheduler=client, chunk_size=2)
         assert client.status == "running"  # the caller's client, left open for the caller
-    pd.testing.assert_frame_equal(sw.sweep(GRID, workers=0), remote, check_exact=True)
+    assert_same_rows(sw.sweep(GRID, workers=0), remote)
 
 
 def test_cli_on_dask_scheduler_writes_parquet_and_resumes(cluster, tmp_path):
@@ -165,7 +172,7 @@ def test_interrupted_sweep_keeps_finished_rows_and_resume_completes_it(tmp_path)
     assert sorted(pd.read_parquet(out)["row"]) == [0, 1]
     resumed = sw.sweep(GRID, workers=0, out=out, resume=True)
     assert resumed.attrs["rows_resumed"] == 2 and resumed.attrs["rows_run"] == 4
-    pd.testing.assert_frame_equal(resumed, sw.sweep(GRID, workers=0), check_exact=True)
+    assert_same_rows(resumed, sw.sweep(GRID, workers=0))
 
 
 def test_resume_refuses_output_of_a_different_spec(tmp_path, capsys):

@@ -212,37 +212,44 @@ PROPAGATION_BLOCK = 32
 
 
 def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """States s_0 .. s_N of s_{i+1} = E_i s_i. Blocked: the products within blocks of 32 steps are
-    formed for all blocks at once, then one step per block is serial (a Python loop per step costs
-    more than the arithmetic for these small matrices)."""
-    N, n, _ = E.shape
+    """States s_0 .. s_N of s_{i+1} = E_i s_i, of one run or of each of several runs: E (N, n, n)
+    and s0 (n,) -> (N + 1, n), or E (N, runs, n, n) and s0 (runs, n) -> (N + 1, runs, n). Blocked:
+    the products within blocks of 32 steps are formed for all blocks (of every run) at once, then
+    one step per block is serial (a Python loop per step costs more than the arithmetic for these
+    small matrices)."""
+    N, n = E.shape[0], E.shape[-1]
+    runs = s0.reshape(-1, n)
+    S = len(runs)
     B = PROPAGATION_BLOCK
     nb = -(-N // B)
-    Eb = np.empty((nb * B, n, n))
-    Eb[:N] = E
-    Eb[N:] = np.eye(n)
-    Eb = Eb.reshape(nb, B, n, n)
+    Eb = np.empty((S, nb * B, n, n))
+    Eb[:, :N] = E.reshape(N, S, n, n).swapaxes(0, 1)
+    Eb[:, N:] = np.eye(n)
+    Eb = Eb.reshape(S * nb, B, n, n)
     P = np.empty_like(Eb)
     P[:, 0] = Eb[:, 0]
     for j in range(1, B):
         np.matmul(Eb[:, j], P[:, j - 1], out=P[:, j])
-    starts = np.empty((nb, n))
-    s = s0
+    totals = P[:, -1].reshape(S, nb, n, n)
+    starts = np.empty((S, nb, n, 1))
+    s = runs[:, :, None]
     for b in range(nb):
-        starts[b] = s
-        s = P[b, -1] @ s
-    inner = (P.reshape(nb, B * n, n) @ starts[:, :, None]).reshape(nb * B, n)[:N]
-    return np.concatenate([s0[None, :], inner])
+        starts[:, b] = s
+        s = totals[:, b] @ s
+    inner = (P.reshape(S * nb, B * n, n) @ starts.reshape(S * nb, n, 1)).reshape(S, nb * B, n)[:, :N]
+    states = np.concatenate([runs[:, None, :], inner], axis=1).swapaxes(0, 1)
+    return states.reshape((N + 1,) + s0.shape)
 
 
 def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):
-    """The fast path's states at the output times t_out (a subset of the step nodes), in windows of
-    ``chunk_points`` outputs (one window for None): yields (progress 0..1, times, states there).
+    """The fast path's states at the output times t_out (a subset of the step nodes) of each run on
+    one step grid (s0: (runs, n)), in windows of ``chunk_points`` outputs (one window for None):
+    yields (progress 0..1, times, states there (times, runs, n)).
 
-    ``propagators(lo, hi)`` gives the propagators of the distinct steps lo..hi-1 and ``run`` the
-    distinct step of every step (``settled_runs``); ``compose(E, i0, i1)`` adds what happens at the
-    end of steps i0..i1-1 (the chain's switches); ``where(i)`` says more about node i in the message
-    of a run that diverges."""
+    ``propagators(lo, hi)`` gives the propagators (hi - lo, runs, n, n) of the distinct steps
+    lo..hi-1 and ``run`` the distinct step of every step (``settled_runs``); ``compose(E, i0, i1)``
+    adds what happens at the end of steps i0..i1-1 (the chain's switches); ``where(i)`` says more
+    about node i in the message of a run that diverges."""
     at = np.searchsorted(nodes, t_out)
     bounds = [0, len(t_out) - 1] if chunk_points is None else \
         sorted(set(list(range(0, len(t_out) - 1, max(1, chunk_points))) + [len(t_out) - 1]))
@@ -255,9 +262,9 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
             E = propagators(lo, run[i1 - 1] + 1)[run[i0:i1] - lo]
             states = propagate(E if compose is None else compose(E, i0, i1), s)
         else:
-            states = s[None, :]
-        if not np.all(np.isfinite(states)):
-            bad = i0 + int(np.argmax(~np.all(np.isfinite(states), axis=1)))
+            states = s[None]
+        if not np.isfinite(states).all():
+            bad = i0 + int(np.argmax(~np.isfinite(states).reshape(len(states), -1).all(axis=1)))
             raise DivergenceError(f"non-finite state at t = {nodes[bad]:.6g} s{where(bad) if where else ''}")
         s = states[-1]
         rows = at[a + (0 if first else 1) : b + 1] - i0
@@ -266,8 +273,17 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
         yield b / max(len(t_out) - 1, 1), times, states[rows]
 
 
+def output_rows(times: np.ndarray, runs: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """(time, run) of each row of ``output_windows``' states (times, runs, n) read as rows, time
+    first: what a model's outputs evaluate row by row (the run None for one run)."""
+    if runs == 1:
+        return times, None
+    return np.repeat(times, runs), np.arange(runs * len(times)) % runs
+
+
 def apply_switches(tb, E, stage, switch_after):
-    """Compose the re-projection (Eqs. 21-25) into the propagator of each step that ends at a switch."""
+    """Compose the re-projection (Eqs. 21-25) into the propagator of each step that ends at a switch
+    (E: (steps, runs, n, n))."""
     at = np.flatnonzero(switch_after)
     if len(at) == 0:
         return E
@@ -276,7 +292,7 @@ def apply_switches(tb, E, stage, switch_after):
     S = np.zeros((len(at), 2 * nu + 1, 2 * nu + 1))
     S[:, :nu, :nu] = S[:, nu : 2 * nu, nu : 2 * nu] = P
     S[:, 2 * nu, 2 * nu] = 1.0
-    E[at] = S @ E[at]
+    E[at] = S[:, None] @ E[at]
     return E
 
 

@@ -85,29 +85,36 @@ def _ranges(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 class SmoothPropagators:
     """The propagators of steps 0..N-1 (start times t0, lengths h, the coefficients' timescale in
-    s, per step; or the ``pieces`` from ``smooth_pieces`` of those, when known), where
-    ``exponents(position)`` gives the Magnus exponents of steps at (fractional) step positions:
-    j + f is the step of length h_j that starts f h_j after step j. Building it
-    computes and checks every piece's nodes and exponentiates the steps of the short pieces (in one
-    call: its fixed cost is that of ~60 matrices); calling it gives the propagators of a range of
-    steps."""
+    s, per step; or the ``pieces`` from ``smooth_pieces`` of those, when known) of each of
+    ``members`` runs on that one step grid (scenarios that differ only in the spin, computed
+    together), where ``exponents(position, member)`` gives the Magnus exponents of steps at
+    (fractional) step positions of the runs ``member``: j + f is the step of length h_j that starts
+    f h_j after step j. Building it computes and checks every piece's nodes and exponentiates the
+    steps of the short pieces, every run's in one call (its fixed cost is that of ~60 matrices); a
+    piece whose check fails is halved for that run alone, so each run gets the propagators it would
+    get alone. Calling it gives the propagators of a range of steps, (steps, members, n, n)."""
 
     def __init__(self, exponents, t0: np.ndarray, h: np.ndarray, cut: np.ndarray | None = None,
-                 timescale: np.ndarray | None = None, pieces: np.ndarray | None = None):
+                 timescale: np.ndarray | None = None, pieces: np.ndarray | None = None, members: int = 1):
         N = len(h)
+        self.members, self.steps = members, N
         starts = smooth_pieces(t0, h, cut, timescale) if pieces is None else pieces
-        a, b = starts, np.append(starts[1:], N)[: len(starts)]
-        direct, direct_E, kept_a, kept_b, kept_coef = [], [], [], [], []
+        ends = np.append(starts[1:], N)[: len(starts)]
+        m = np.repeat(np.arange(members), len(starts))
+        a, b = np.concatenate([starts] * members), np.concatenate([ends] * members)
+        direct, direct_E, kept_m, kept_a, kept_b, kept_coef = [], [], [], [], [], []
         self.shape = None  # of one propagator
         while len(a):
             short = b - a < MIN_PIECE_STEPS
             steps = _ranges(a[short], b[short])
-            a, b = a[~short], b[~short]
+            step_members = np.repeat(m[short], (b - a)[short])
+            m, a, b = m[~short], a[~short], b[~short]
             span = (b - a - 1)[:, None] / 2.0
             u = np.concatenate([NODES_U, CHECKS_U])
-            E = exponentials(exponents(np.concatenate([steps.astype(float), (a[:, None] + span * (u + 1)).ravel()])))
+            E = exponentials(exponents(np.concatenate([steps.astype(float), (a[:, None] + span * (u + 1)).ravel()]),
+                                       np.concatenate([step_members, np.repeat(m, NODE_COST)])))
             self.shape = E.shape[1:]
-            direct.append(steps)
+            direct.append(step_members * N + steps)
             direct_E.append(E[: len(steps)])
             if not len(a):
                 break
@@ -117,25 +124,49 @@ class SmoothPropagators:
             size += 1e-12 * size.max(axis=1, keepdims=True)
             off = np.abs(CHECKS_FROM_NODES @ at_nodes - at_checks)
             ok = np.all(off <= PIECE_TOLERANCE * size[:, None, :], axis=(1, 2))
+            kept_m.append(m[ok])
             kept_a.append(a[ok])
             kept_b.append(b[ok])
             kept_coef.append(COEFFICIENTS_FROM_NODES @ at_nodes[ok])
             mid = (a[~ok] + b[~ok]) // 2
-            a, b = np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
-        steps = np.concatenate(direct or [np.zeros(0, int)])
-        order = np.argsort(steps, kind="stable")
-        self.direct = steps[order]  # steps exponentiated one by one
+            m, a, b = np.concatenate([m[~ok], m[~ok]]), np.concatenate([a[~ok], mid]), np.concatenate([mid, b[~ok]])
+        flat = np.concatenate(direct or [np.zeros(0, int)])
+        order = np.argsort(flat, kind="stable")
+        self.direct = flat[order]  # member * N + step of the steps exponentiated one by one
         self.direct_E = np.concatenate(direct_E)[order] if direct_E else np.zeros((0,) + (self.shape or (0, 0)))
-        self.starts = np.concatenate(kept_a or [np.zeros(0, int)])
-        self.ends = np.concatenate(kept_b or [np.zeros(0, int)])
-        self.coef = np.concatenate(kept_coef) if kept_coef else np.zeros((0, PIECE_NODES, 0))
+        self._group_pieces(*(np.concatenate(v or [np.zeros(0, int)]) for v in (kept_m, kept_a, kept_b)),
+                           np.concatenate(kept_coef) if kept_coef else np.zeros((0, PIECE_NODES, 0)))
+
+    def _group_pieces(self, m, a, b, coef):
+        """The kept pieces by their steps (a, b), each group with its runs and their series
+        coefficients side by side (PIECE_NODES, runs x n x n): one product evaluates a group."""
+        if self.members == 1:  # each piece its own group
+            first = np.arange(len(a))
+            self.starts, self.ends, self.coef, self.piece_members = a, b, coef, (m, first, first + 1)
+            return
+        group = a * (self.steps + 1) + b
+        order = np.argsort(group * self.members + m)
+        m, a, b, coef, group = m[order], a[order], b[order], coef[order], group[order]
+        new = np.ones(len(a), bool)
+        new[1:] = group[1:] != group[:-1]
+        first = np.flatnonzero(new)
+        last = np.append(first[1:], len(a))
+        self.starts, self.ends = a[first], b[first]
+        self.piece_members = m, first, last
+        sizes = last - first
+        if len(a) and np.all(sizes == sizes[0]):  # the usual case: every run kept every piece
+            self.coef = coef.reshape(len(first), sizes[0], PIECE_NODES, -1).swapaxes(1, 2).reshape(len(first), PIECE_NODES, -1)
+        else:
+            self.coef = [coef[i:j].swapaxes(0, 1).reshape(PIECE_NODES, -1) for i, j in zip(first, last)]
 
     def __call__(self, lo: int, hi: int) -> np.ndarray:
-        """The propagators of steps lo..hi-1: the exponentiated ones on the step-by-step pieces, from
-        the series elsewhere."""
-        out = np.empty((hi - lo,) + (self.shape or (0, 0)))
-        i, j = np.searchsorted(self.direct, [lo, hi])
-        out[self.direct[i:j] - lo] = self.direct_E[i:j]
+        """The propagators of steps lo..hi-1 of every run, (hi - lo, members, n, n): the
+        exponentiated ones on the step-by-step pieces, from the series elsewhere."""
+        S, k = self.members, hi - lo
+        out = np.empty((k, S) + (self.shape or (0, 0)))
+        member, step = np.divmod(self.direct, self.steps)
+        inside = (step >= lo) & (step < hi)
+        out.reshape((k * S,) + out.shape[2:])[((step - lo) * S + member)[inside]] = self.direct_E[inside]
         p = np.flatnonzero((self.starts < hi) & (self.ends > lo))
         if len(p):
             a, b = self.starts[p], self.ends[p]
@@ -144,7 +175,13 @@ class SmoothPropagators:
             j = np.arange(edges[-1]) + np.repeat(first - edges[:-1], last - first)
             piece = np.repeat(np.arange(len(p)), last - first)
             T = chebyshev_rows(np.minimum(2.0 * (j - a[piece]) / (b - a - 1)[piece] - 1, 1.0))
-            flat = out.reshape(hi - lo, -1)
-            for i, k in enumerate(p):
-                flat[first[i] - lo : last[i] - lo] = T[:, edges[i] : edges[i + 1]].T @ self.coef[k]
+            every, each = out.reshape(k, -1), out.reshape(k, S, -1)
+            members, group_first, group_last = self.piece_members
+            for i, g in enumerate(p):
+                series = T[:, edges[i] : edges[i + 1]].T @ self.coef[g]
+                if group_last[g] - group_first[g] == S:
+                    every[first[i] - lo : last[i] - lo] = series
+                else:
+                    each[first[i] - lo : last[i] - lo, members[group_first[g] : group_last[g]]] = \
+                        series.reshape(len(series), -1, each.shape[2])
         return out

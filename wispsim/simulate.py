@@ -36,12 +36,20 @@ def simulate(scenario: Scenario | dict, method: str = "fast") -> Result:
 def beam_peaks(scenario: Scenario) -> dict:
     """The continuous beam's peaks on a chain's scenario: the summary then shows the chain's
     discretization error (chain / beam - 1, docs/model.md, "The continuous beam")."""
-    raw = scenario.to_dict()
-    raw["model"] = "continuum"
     try:
-        s = beam.simulate(ScenarioInputs(Scenario.from_dict(raw))).summary
+        return _peaks(beam.simulate(ScenarioInputs(_as_beam(scenario))))
     except SimulationError:
         return {}
+
+
+def _as_beam(scenario: Scenario) -> Scenario:
+    raw = scenario.to_dict()
+    raw["model"] = "continuum"
+    return Scenario.from_dict(raw)
+
+
+def _peaks(result: Result) -> dict:
+    s = result.summary
     return {"beam_peak_tip_deflection_m": s["peak_tip_deflection_m"], "beam_peak_root_moment_Nm": s["peak_root_moment_Nm"]}
 
 
@@ -61,20 +69,67 @@ def simulate_stream(scenario: Scenario | dict, chunk_points: int = 300):
         yield progress, part
 
 
-def simulate_batch(scenarios) -> list:
-    """Simulate many scenarios (for sweeps): a Result per scenario, or the exception it raised.
+# Runs computed together at most: past 8 the CPU per run levels off (benchmarks/bench_sweep.py
+# --batches), and a batch holds every run's step propagators at once, steps x n x n floats each (n:
+# the state's size), in a few arrays of at most BATCH_FLOATS (32 MB).
+BATCH_RUNS = 8
+BATCH_FLOATS = 1 << 22
 
-    Each run is already batched over its time steps (all step exponentials in one vectorised call);
-    stacking several runs into one batch was measured slower (memory-bound), so runs go one by one
-    and a failure is recorded in place while the others go on.
-    """
-    results: list = []
-    for sc in scenarios:
+
+def simulate_batch(scenarios, beam_peaks: bool = True) -> list:
+    """Simulate many scenarios (for sweeps and limits): a Result per scenario, or the exception it
+    raised, in order.
+
+    Scenarios of the paper's chain or of the continuous beam that differ only in the spin (equal
+    ``Prepared.batch_key``: one step grid, the same matrices) are computed together, up to
+    BATCH_RUNS at a time: each numpy call of the fast path then works for all of them, which shares
+    its fixed cost (1.4x less CPU per scenario in batches of 8; docs/sweeps.md), and each Result is
+    its own ``simulate``'s to round-off (tests/test_batch.py). A batch that fails runs again one by
+    one, so each scenario gets its own result or exception. ``beam_peaks``: the chain's results
+    carry the continuous beam's peaks, as ``simulate``'s do (a sweep's table has no column for
+    them)."""
+    results: list = [None] * len(scenarios)
+    groups: dict = {}
+    for i, sc in enumerate(scenarios):
         try:
-            results.append(simulate(sc))
+            sc = _validated(sc)
+            model = MODELS[sc.data["model"]]
+            if model is nonlinear:
+                results[i] = simulate(sc)
+                continue
+            prep = model.Prepared(ScenarioInputs(sc))
+            groups.setdefault((sc.data["model"], prep.batch_key()), []).append((i, prep))
         except Exception as exc:  # recorded per scenario: a sweep goes on
-            results.append(exc)
+            results[i] = exc
+    for (name, _), members in groups.items():
+        prep = members[0][1]
+        size = max(1, min(BATCH_RUNS, BATCH_FLOATS // (len(prep.steps().nodes) * prep.state_size**2)))
+        for k in range(0, len(members), size):
+            _run_batch(MODELS[name], members[k : k + size], results)
+    if beam_peaks:
+        chains = [i for i, r in enumerate(results) if isinstance(r, Result) and r.model == "linear"]
+        beams = simulate_batch([_as_beam(results[i].scenario) for i in chains], beam_peaks=False)
+        for i, b in zip(chains, beams):
+            if isinstance(b, Result):
+                results[i].summary_extra.update(_peaks(b))
     return results
+
+
+def _run_batch(model, members, results) -> None:
+    start = time.perf_counter()
+    try:
+        batch = model.simulate_batch([prep for _, prep in members])
+    except Exception:  # one of them failed: each on its own, for its own result or exception
+        for i, prep in members:
+            try:
+                results[i] = simulate(prep.scenario)
+            except Exception as exc:
+                results[i] = exc
+        return
+    elapsed = (time.perf_counter() - start) / len(members)
+    for (i, _), result in zip(members, batch):
+        result.compute_time_s = elapsed
+        results[i] = result
 
 
 def concat_results(parts: list[Result]) -> Result:

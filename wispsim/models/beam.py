@@ -16,7 +16,7 @@ from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_f
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
-                         output_windows, small_matmul, step_nodes)
+                         output_rows, output_windows, small_matmul, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -88,11 +88,24 @@ class Prepared:
         deployment, the output grid, the inputs' breakpoints and timescale, the step rules and the
         modes' frequencies): a sweep's rows or a slider's moves that change only the spin's rate or
         axis."""
-        key = (tuple(sorted(self.scenario.deployment.items())), self.scenario.data["output"]["dt_s"],
-               tuple(self.breaks), self.base.input_timescale(), self.max_step, self.max_phase, self.omega_hat,
-               self.omega_first)
-        return SHARED_STEPS.get(key, lambda: step_grid(self._new_step_nodes(), self.base.steady_from,
-                                                       self.breaks, self.coefficient_timescale))
+        return SHARED_STEPS.get(self._steps_key(), lambda: step_grid(self._new_step_nodes(), self.base.steady_from,
+                                                                     self.breaks, self.coefficient_timescale))
+
+    def _steps_key(self) -> tuple:
+        return (tuple(sorted(self.scenario.deployment.items())), self.scenario.data["output"]["dt_s"],
+                tuple(self.breaks), self.base.input_timescale(), self.max_step, self.max_phase, self.omega_hat,
+                self.omega_first)
+
+    @property
+    def state_size(self) -> int:
+        """The fast path's state [q, q', 1] over the active coordinates."""
+        return 2 * len(self.active) + 1
+
+    def batch_key(self) -> tuple:
+        """Runs with equal keys share their step grid and every constant of Eq. B5 over the same
+        active coordinates (they differ only in the spin): ``simulate_batch`` computes them together."""
+        return self._steps_key() + (self.nu, self.r, self.rho, self.EI, self.EJ, tuple(np.ravel(self.zeta)),
+                                    tuple(self.active))
 
     def step_nodes(self) -> np.ndarray:
         """The run's step nodes (``steps``)."""
@@ -154,42 +167,65 @@ def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
     """The beam on a scenario. ``method``: "fast" (Magnus) or "reference" (DOP853, rtol 1e-10)."""
     prep = Prepared(inputs)
     if method == "fast":
-        (_, result), = fast_windows(prep, None)
+        (_, (result,)), = fast_windows([prep], None)
         return result
     if method == "reference":
         return reference(prep)
     raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
 
 
+def simulate_batch(preps: list[Prepared]) -> list[Result]:
+    """The fast path of runs with one ``Prepared.batch_key`` (that differ only in the spin), computed
+    together: each result is its own ``simulate``'s to round-off."""
+    (_, results), = fast_windows(preps, None)
+    return results
+
+
 def stream(inputs: ScenarioInputs, chunk_points: int):
     """Fast path in windows of ``chunk_points`` outputs: yields (progress 0..1, Result window)."""
-    yield from fast_windows(Prepared(inputs), chunk_points)
+    for progress, (result,) in fast_windows([Prepared(inputs)], chunk_points):
+        yield progress, result
 
 
-def fast_windows(prep: Prepared, chunk_points: int | None):
-    t_out = prep.t_out
+def fast_windows(preps: list[Prepared], chunk_points: int | None):
+    """The fast path of runs with one ``batch_key``: yields (progress, a Result window per run)."""
+    prep = preps[0]
     steps = prep.steps()
-    nu = prep.nu
-    act = prep.active
+    nu, act = prep.nu, prep.active
     a_ = len(act)
-    full = prep.initial_state()
-    s = np.concatenate([full[act], full[nu + act], [1.0]])
-    propagators = SmoothPropagators(step_exponents(prep, steps), steps.t0, steps.h, pieces=steps.pieces)
-    for progress, times, states in output_windows(t_out, steps.nodes, s, propagators, steps.run, chunk_points):
-        q, qd = np.zeros((len(times), nu)), np.zeros((len(times), nu))
-        q[:, act], qd[:, act] = states[:, :a_], states[:, a_ : 2 * a_]
-        yield progress, outputs(prep, times, q, qd, "fast")
+    keep = np.concatenate([act, nu + act, [2 * nu]])
+    s = np.stack([p.initial_state()[keep] for p in preps])
+    propagators = SmoothPropagators(step_exponents(preps, steps), steps.t0, steps.h, pieces=steps.pieces,
+                                    members=len(preps))
+    for progress, times, states in output_windows(prep.t_out, steps.nodes, s, propagators, steps.run, chunk_points):
+        q, qd = np.zeros((len(times), len(preps), nu)), np.zeros((len(times), len(preps), nu))
+        q[:, :, act], qd[:, :, act] = states[:, :, :a_], states[:, :, a_ : 2 * a_]
+        yield progress, outputs(preps, times, q, qd, "fast")
 
 
-def step_exponents(prep: Prepared, grid: StepGrid):
-    """``exponents(position)`` of ``SmoothPropagators`` for the grid's distinct steps: the Magnus-4
-    exponents of Eq. B5 over the active coordinates."""
+def time_functions(preps: list[Prepared], t, member) -> tuple:
+    """omega, omega_dot (N, 3), l, l_dot, l_ddot (N,) at times t of the runs ``member`` (one step
+    grid: the length is the same for all)."""
+    if len(preps) == 1:
+        return preps[0].time_functions(t)
+    omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
+    for m, prep in enumerate(preps):
+        rows = np.flatnonzero(member == m)
+        omega[rows], omega_dot[rows] = prep.base.base_motion(t[rows])
+    return (omega, omega_dot) + tuple(preps[0].base.length(t))
 
-    def exponents(position):
+
+def step_exponents(preps: list[Prepared], grid: StepGrid):
+    """``exponents(position, member)`` of ``SmoothPropagators`` for the grid's distinct steps: the
+    Magnus-4 exponents of Eq. B5 over the active coordinates."""
+    prep = preps[0]
+
+    def exponents(position, member):
         k = np.floor(position).astype(int)
         hs = grid.h[k]
         t0 = grid.t0[k] + (position - k) * hs
-        sc = prep.scalars(prep.time_functions(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])))
+        sc = prep.scalars(time_functions(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
+                                         np.concatenate([member, member])))
         return magnus_exponents(prep.augmented(sc[: len(k)]), prep.augmented(sc[len(k) :]), hs)
 
     return exponents
@@ -214,24 +250,31 @@ def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result
             raise DivergenceError(f"reference integration failed ({ta:.6g}..{tb:.6g} s): {sol.message}")
         out[mask] = sol.y.T[np.searchsorted(eval_t, t_out[mask])]
         y = sol.y[:, -1]
-    return outputs(prep, t_out, out[:, :nu], out[:, nu:], "reference")
+    return outputs([prep], t_out, out[:, None, :nu], out[:, None, nu:], "reference")[0]
 
 
-def outputs(prep: Prepared, t_out, q, qd, method) -> Result:
-    """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope."""
-    functions = prep.time_functions(t_out)
+def outputs(preps: list[Prepared], t_out, q, qd, method) -> list[Result]:
+    """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope
+    of runs with one ``batch_key`` (q, qd: (times, runs, nu)), one Result per run; every output is a
+    function of its own time's row, so the runs' rows are computed as one."""
+    prep = preps[0]
+    S, T = len(preps), len(t_out)
+    functions = time_functions(preps, *output_rows(t_out, S))
     omega, omega_dot, length, l_dot, l_ddot = functions
+    q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = prep.acceleration(prep.scalars(functions), q, qd)
     M1, M2 = root_moment(prep.mats, omega, omega_dot, length, l_dot, l_ddot, prep.r, prep.rho, q, qd, qdd)
     (x, dx), (y, dy) = (_plane_samples(prep, q, rows, moving)
                         for rows, moving in zip((prep.mats.ex, prep.mats.ey), prep.base.moving_planes()))
-    slope = np.arctan(np.sqrt(_largest_square_sum(dx, dy, len(t_out))) / length)
-    n = np.full(len(t_out), SHAPE_SAMPLES)
-    return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=np.full(len(t_out), prep.r),
-                  tip_x=x[:, 0], tip_y=y[:, 0], root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd,
-                  x_particles=x, y_particles=y, omega=omega, switch_times=np.zeros(0),
-                  deployment_duration=prep.plan.t_end, link_length=0.0, exit_offset=prep.r, model="continuum",
-                  method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope, notes=unused_fields(prep.scenario))
+    slope = np.arctan(np.sqrt(_largest_square_sum(dx, dy, S * T)) / length)
+    length, n, d = length[::S], np.full(T, SHAPE_SAMPLES), np.full(T, prep.r)
+    return [Result(scenario=p.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[rows, 0], tip_y=y[rows, 0],
+                   root_moment_1=M1[rows], root_moment_2=M2[rows], q=q[rows], qdot=qd[rows], x_particles=x[rows],
+                   y_particles=y[rows], omega=omega[rows], switch_times=np.zeros(0),
+                   deployment_duration=p.plan.t_end, link_length=0.0, exit_offset=p.r, model="continuum",
+                   method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope[rows],
+                   notes=unused_fields(p.scenario))
+            for p, rows in zip(preps, (slice(m, None, S) for m in range(S)))]
 
 
 def _plane_samples(prep: Prepared, q, rows, moving):

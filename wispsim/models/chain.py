@@ -8,7 +8,8 @@ import numpy as np
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         integrate_reference, length_limited, magnus_exponents, output_windows, step_nodes)
+                         integrate_reference, length_limited, magnus_exponents, output_rows, output_windows,
+                         step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -49,16 +50,28 @@ class Prepared(ChainStages):
         over the inputs' timescale), shared by the scenarios that differ in nothing it depends on
         (the deployment and link length, the output grid, the inputs' breakpoints and timescale, the
         step cap): a sweep's rows or a slider's moves that change only the spin's rate or axis."""
-        key = (tuple(sorted(self.scenario.deployment.items())), self.L, self.scenario.data["output"]["dt_s"],
-               tuple(self.breaks), self.base.input_timescale(), self.max_step)
-
         def make():
             nodes, stage, switch_after = _step_plan(self)
             timescale = self.base.input_timescale()
             return step_grid(nodes, self.base.steady_from, self.breaks, lambda t0: np.full(len(t0), timescale),
                              stage, switch_after)
 
-        return SHARED_STEPS.get(key, make)
+        return SHARED_STEPS.get(self._steps_key(), make)
+
+    def _steps_key(self) -> tuple:
+        return (tuple(sorted(self.scenario.deployment.items())), self.L, self.scenario.data["output"]["dt_s"],
+                tuple(self.breaks), self.base.input_timescale(), self.max_step)
+
+    @property
+    def state_size(self) -> int:
+        """The fast path's state [q, q', 1] over the moving coordinates."""
+        return 2 * self.moving.nu + 1
+
+    def batch_key(self) -> tuple:
+        """Runs with equal keys share their step grid, modal tables, exit offset, damping and moving
+        coordinates (they differ only in the spin): ``simulate_batch`` computes them together."""
+        b = self.base
+        return self._steps_key() + (b.rho, b.EI, b.EJ, b.modes, b.r, tuple(np.ravel(self.zeta)), tuple(self.coords))
 
     def initial_state(self) -> np.ndarray:
         nu = self.tb.nu
@@ -81,16 +94,24 @@ class Prepared(ChainStages):
 def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
     """The chain on a scenario. ``method``: "fast" (Magnus) or "reference" (DOP853, rtol 1e-10)."""
     if method == "fast":
-        (_, result), = fast_windows(Prepared(inputs), None)
+        (_, (result,)), = fast_windows([Prepared(inputs)], None)
         return result
     if method == "reference":
         return reference(Prepared(inputs))
     raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
 
 
+def simulate_batch(preps: list[Prepared]) -> list[Result]:
+    """The fast path of runs with one ``Prepared.batch_key`` (that differ only in the spin), computed
+    together: each result is its own ``simulate``'s to round-off."""
+    (_, results), = fast_windows(preps, None)
+    return results
+
+
 def stream(inputs: ScenarioInputs, chunk_points: int):
     """Fast path in windows of ``chunk_points`` outputs: yields (progress 0..1, Result window)."""
-    yield from fast_windows(Prepared(inputs), chunk_points)
+    for progress, (result,) in fast_windows([Prepared(inputs)], chunk_points):
+        yield progress, result
 
 
 SHARED_STEPS = SharedStore(64)  # Prepared.steps by what they depend on
@@ -103,12 +124,15 @@ def _step_plan(prep: Prepared):
     return nodes, stage, switch_after
 
 
-def fast_windows(prep: Prepared, chunk_points: int | None):
+def fast_windows(preps: list[Prepared], chunk_points: int | None):
+    """The fast path of runs with one ``batch_key``: yields (progress, a Result window per run)."""
+    prep = preps[0]
     grid = prep.steps()
     stage, switch_after = grid.stage, grid.switch_after
     nu, a_ = prep.tb.nu, prep.moving.nu
-    s = prep.initial_state()[np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])]
-    propagators = _step_propagators(prep, grid)
+    keep = np.concatenate([prep.coords, nu + prep.coords, [2 * nu]])
+    s = np.stack([p.initial_state()[keep] for p in preps])
+    propagators = _step_propagators(preps, grid)
 
     def switches(E, i0, i1):
         return apply_switches(prep.moving, E, stage[i0:i1], switch_after[i0:i1])
@@ -118,25 +142,42 @@ def fast_windows(prep: Prepared, chunk_points: int | None):
 
     for progress, times, states in output_windows(prep.t_out, grid.nodes, s, propagators, grid.run, chunk_points,
                                                   switches, where):
-        result = outputs(prep, prep.moving, prep.moving_zeta, times, states[:, :a_], states[:, a_ : 2 * a_], "fast")
-        result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
-        yield progress, result
+        results = outputs(preps, prep.moving, prep.moving_zeta, times, states[:, :, :a_], states[:, :, a_ : 2 * a_],
+                          "fast")
+        for result in results:
+            result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
+        yield progress, results
 
 
-def _step_propagators(prep: Prepared, grid: StepGrid) -> SmoothPropagators:
-    """The Magnus-4 propagators of the run's distinct steps (``SmoothPropagators``: pieces within a
+def chain_inputs(preps: list[Prepared], t, n, member) -> tuple:
+    """``ChainStages.inputs`` at times t in stages n of the runs ``member`` (one step grid: the
+    length and so d are the same for all)."""
+    prep = preps[0]
+    if len(preps) == 1:
+        return prep.inputs(t, n)
+    omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
+    for m, p in enumerate(preps):
+        rows = np.flatnonzero(member == m)
+        omega[rows], omega_dot[rows] = p.spin(t[rows])
+    length, l_dot, l_ddot = prep.plan.kinematics(t)
+    return omega, omega_dot, prep.r + length - n * prep.L, l_dot, l_ddot
+
+
+def _step_propagators(preps: list[Prepared], grid: StepGrid) -> SmoothPropagators:
+    """The Magnus-4 propagators of the runs' distinct steps (``SmoothPropagators``: pieces within a
     stage, between input breakpoints)."""
+    prep = preps[0]
     stage = grid.stage[grid.starts]  # of each distinct step
 
-    def exponents(position):
+    def exponents(position, member):
         k = np.floor(position).astype(int)
         n, hs = np.tile(stage[k], 2), grid.h[k]
         t0 = grid.t0[k] + (position - k) * hs
-        A = augmented_matrices(prep.moving, n, prep.inputs(np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]), n),
-                               prep.moving_zeta)
+        A = augmented_matrices(prep.moving, n, chain_inputs(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
+                                                            n, np.concatenate([member, member])), prep.moving_zeta)
         return magnus_exponents(A[: len(k)], A[len(k) :], hs)
 
-    return SmoothPropagators(exponents, grid.t0, grid.h, pieces=grid.pieces)
+    return SmoothPropagators(exponents, grid.t0, grid.h, pieces=grid.pieces, members=len(preps))
 
 
 def _all_coordinates(prep: Prepared, v: np.ndarray) -> np.ndarray:
@@ -154,23 +195,32 @@ def reference(prep: Prepared, **solver) -> Result:
                 for i in range(len(edges) - 1)]
     states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out, **solver)
     nu = prep.tb.nu
-    return outputs(prep, prep.tb, prep.zeta, prep.t_out, states[:, :nu], states[:, nu : 2 * nu], "reference")
+    return outputs([prep], prep.tb, prep.zeta, prep.t_out, states[:, None, :nu], states[:, None, nu : 2 * nu],
+                   "reference")[0]
 
 
-def outputs(prep: Prepared, tb, zeta, t_out, q, qd, method) -> Result:
+def outputs(preps: list[Prepared], tb, zeta, t_out, q, qd, method) -> list[Result]:
     """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment), from the modal
-    coordinates of ``tb`` (all of them, or those that move)."""
-    n = prep.plan.stage(t_out)
-    inputs = prep.inputs(t_out, n)
+    coordinates of ``tb`` (all of them, or those that move) of runs with one ``batch_key`` (q, qd:
+    (times, runs, coordinates)), one Result per run; every output is a function of its own time's
+    row, so the runs' rows are computed as one."""
+    prep = preps[0]
+    S, T = len(preps), len(t_out)
+    n_out = prep.plan.stage(t_out)
+    n = np.repeat(n_out, S)
+    t, member = output_rows(t_out, S)
+    inputs = chain_inputs(preps, t, n, member)
     omega, omega_dot, d, d_dot, d_ddot = inputs
+    q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = modal_acceleration(tb, n, *inputs, zeta, q, qd)
     M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
     x, y = particle_deflections(tb, n, q)
-    length = prep.plan.kinematics(t_out)[0]
-    return Result(scenario=prep.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[:, 0], tip_y=y[:, 0],
-                  root_moment_1=M1, root_moment_2=M2, q=q, qdot=qd, x_particles=x, y_particles=y, omega=omega,
-                  switch_times=prep.plan.switch_times, deployment_duration=prep.plan.t_end,
-                  link_length=prep.L, exit_offset=prep.r, model="linear", method=method)
+    length, d = prep.plan.kinematics(t_out)[0], d[::S]
+    return [Result(scenario=p.scenario, t=t_out, length=length, n_links=n_out, d=d, tip_x=x[rows, 0], tip_y=y[rows, 0],
+                   root_moment_1=M1[rows], root_moment_2=M2[rows], q=q[rows], qdot=qd[rows], x_particles=x[rows],
+                   y_particles=y[rows], omega=omega[rows], switch_times=p.plan.switch_times,
+                   deployment_duration=p.plan.t_end, link_length=p.L, exit_offset=p.r, model="linear", method=method)
+            for p, rows in zip(preps, (slice(m, None, S) for m in range(S)))]
 
 
 def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:

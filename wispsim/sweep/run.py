@@ -29,16 +29,6 @@ def _error_text(exc: BaseException) -> str:
     return text[:MAX_ERROR_CHARS]
 
 
-def model_summary(scenario):
-    """The summary of ``simulate(scenario)`` from the scenario's model alone, without the continuous
-    beam that ``simulate`` also runs on a chain's scenario for its discretization-error keys (the
-    table has no such column; every column's float is the same, and it halves a chain row's cost)."""
-    from ..inputs import ScenarioInputs
-    from ..simulate import MODELS
-
-    return MODELS[scenario.data["model"]].simulate(ScenarioInputs(scenario), "fast").summary
-
-
 def checked_base(base: dict | Scenario) -> dict | Scenario:
     """The base as a Scenario, validated once (each row then checks only the fields it changes), or
     the data itself if the validator rejects it (every row then reports the base's errors)."""
@@ -53,24 +43,41 @@ def checked_base(base: dict | Scenario) -> dict | Scenario:
 def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict]:
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
-    The Dask task and the in-process unit of work (same code, so both give identical floats). A
+    The Dask task and the in-process unit of work (same code, so both give identical floats). The
+    scenarios go to ``simulate_batch`` together (those that differ only in the spin are computed as
+    one batch), without the continuous beam that ``simulate`` also runs on a chain's scenario for
+    its discretization-error keys (the table has no such column; it halves a chain row's cost). A
     rejected or failing scenario gives a record with status "error"; nothing raises.
     """
+    from ..simulate import simulate_batch
+
     base = checked_base(base)
-    out = []
+    scenarios: list = []
+    for _, overrides in items:
+        try:
+            scenarios.append(build_scenario(base, overrides))
+        except Exception as exc:  # recorded per scenario: the sweep goes on
+            scenarios.append(exc)
     with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported as an error row
-        for row, overrides in items:
-            rec: dict = {"row": int(row)}
-            try:
-                s = model_summary(build_scenario(base, overrides))
-            except Exception as exc:  # recorded per scenario: the sweep goes on
-                rec.update({c: None for c in METRIC_COLUMNS}, linear_valid=None, deployment_duration_s=None,
-                           status="error", error=_error_text(exc))
-            else:
-                rec.update({c: float(s[c]) for c in METRIC_COLUMNS}, linear_valid=bool(s["linear_valid"]),
-                           deployment_duration_s=float(s["deployment_duration_s"]), status="ok", error="")
-            out.append(rec)
-    return out
+        built = [i for i, sc in enumerate(scenarios) if not isinstance(sc, Exception)]
+        results = dict(zip(built, simulate_batch([scenarios[i] for i in built], beam_peaks=False)))
+    return [_record(row, results.get(i, scenarios[i])) for i, (row, _) in enumerate(items)]
+
+
+def _record(row: int, outcome) -> dict:
+    """A row's record from its Result's summary, or from the exception that stopped it."""
+    rec: dict = {"row": int(row)}
+    if not isinstance(outcome, Exception):
+        try:
+            s = outcome.summary
+            rec.update({c: float(s[c]) for c in METRIC_COLUMNS}, linear_valid=bool(s["linear_valid"]),
+                       deployment_duration_s=float(s["deployment_duration_s"]), status="ok", error="")
+            return rec
+        except Exception as exc:  # recorded per scenario: the sweep goes on
+            outcome = exc
+    rec.update({c: None for c in METRIC_COLUMNS}, linear_valid=None, deployment_duration_s=None,
+               status="error", error=_error_text(outcome))
+    return rec
 
 
 def _chunks(seq: list, size: int) -> list[list]:
