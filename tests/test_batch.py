@@ -76,13 +76,20 @@ def test_a_failing_batch_runs_again_one_by_one(monkeypatch):
     from wispsim.integrate import DivergenceError
     from wispsim.models import beam
 
-    def diverges(preps):
-        raise DivergenceError("non-finite state")
-
-    monkeypatch.setattr(beam, "simulate_batch", diverges)
+    batch = beam.simulate_batch
     scenarios = _scenarios("continuum")
-    for b, sc in zip(wispsim.simulate_batch(scenarios), scenarios):
-        _assert_same(b, wispsim.simulate(sc), 0.0)
+    bad = scenarios[2]
+
+    def one_diverges(preps):  # as a batch with the third scenario in it does
+        if any(p.scenario is bad for p in preps):
+            raise DivergenceError("non-finite state")
+        return batch(preps)
+
+    monkeypatch.setattr(beam, "simulate_batch", one_diverges)
+    out = wispsim.simulate_batch(scenarios)
+    assert isinstance(out[2], DivergenceError)
+    for i in (0, 1, 3):
+        _assert_same(out[i], wispsim.simulate(scenarios[i]), 0.0)  # each alone: the same arithmetic
 
 
 def _oscillators(kinked):

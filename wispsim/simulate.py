@@ -83,7 +83,7 @@ def simulate_batch(scenarios, beam_peaks: bool = True) -> list:
     Scenarios of the paper's chain or of the continuous beam that differ only in the spin (equal
     ``Prepared.batch_key``: one step grid, the same matrices) are computed together, up to
     BATCH_RUNS at a time: each numpy call of the fast path then works for all of them, which shares
-    its fixed cost (1.4x less CPU per scenario in batches of 8; docs/sweeps.md), and each Result is
+    its fixed cost (docs/sweeps.md, "Throughput"), and each Result is
     its own ``simulate``'s to round-off (tests/test_batch.py). A batch that fails runs again one by
     one, so each scenario gets its own result or exception. ``beam_peaks``: the chain's results
     carry the continuous beam's peaks, as ``simulate``'s do (a sweep's table has no column for
@@ -119,12 +119,12 @@ def _run_batch(model, members, results) -> None:
     start = time.perf_counter()
     try:
         batch = model.simulate_batch([prep for _, prep in members])
-    except Exception:  # one of them failed: each on its own, for its own result or exception
-        for i, prep in members:
-            try:
-                results[i] = simulate(prep.scenario)
-            except Exception as exc:
-                results[i] = exc
+    except Exception as exc:  # one of them failed: each on its own, for its own result or exception
+        if len(members) == 1:
+            results[members[0][0]] = exc
+        else:
+            for member in members:
+                _run_batch(model, [member], results)
         return
     elapsed = (time.perf_counter() - start) / len(members)
     for (i, _), result in zip(members, batch):
