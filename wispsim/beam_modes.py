@@ -191,10 +191,10 @@ def term_scalars(omega, omega_dot, length, l_dot, l_ddot, r) -> np.ndarray:
                -(w1**2 + w3**2), c1, c2, inv2**2, theta * inv2,
                2 * theta, 2 * w3, inv2,
                w2 * l_dot, ex_drive, ex_drive * length, w1 * l_dot, ey_drive, ey_drive * length)
-    S = np.empty((len(length), len(columns)))
+    S = np.empty((len(columns), len(length)))  # written a contiguous row at a time, returned transposed
     for c, column in enumerate(columns):
-        S[:, c] = column
-    return S
+        S[c] = column
+    return S.T
 
 
 def system(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, EI, EJ, rho, zeta):
@@ -225,8 +225,9 @@ def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, 
     wd1, wd2, wd3 = omega_dot.T
     theta = l_dot / length
     theta_dot = l_ddot / length - theta**2
+    # one copy to contiguous rows: the products below cost more on the product's strided columns
     (m0y, m1y, J1y, J2y, m1x, J1x, m0x, J2x, J1y_d, m1x_d, J1x_d, m1y_d, m1y_dd, m1x_dd) = \
-        small_matmul(np.concatenate([q, qd, qdd], axis=1), _moment_projections(mats.nu)).T
+        np.ascontiguousarray(small_matmul(np.concatenate([q, qd, qdd], axis=1), _moment_projections(mats.nu)).T)
     perp2 = w1**2 + w2**2
     lever = r / 2 + length / 3
     int_a1 = m1x_dd + 2 * theta * J1x_d + theta_dot * J1x + theta**2 * J2x - 2 * w3 * (m1y_d + theta * J1y) \

@@ -72,7 +72,12 @@ def small_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     this kind costs several times the CPU of a single-threaded one (and waits for a core on a
     loaded machine); einsum's own loop is eight times slower."""
     rows = max(1, _SINGLE_THREAD_MULADDS // max(1, b.shape[0] * b.shape[1]))
-    return a @ b if len(a) <= rows else np.concatenate([a[i : i + rows] @ b for i in range(0, len(a), rows)])
+    if len(a) <= rows:
+        return a @ b
+    out = np.empty((len(a), b.shape[1]))
+    for i in range(0, len(a), rows):
+        np.matmul(a[i : i + rows], b, out=out[i : i + rows])
+    return out
 
 
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
@@ -271,14 +276,6 @@ def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=Non
         times = t_out[a + (0 if first else 1) : b + 1]
         first = False
         yield b / max(len(t_out) - 1, 1), times, states[rows]
-
-
-def output_rows(times: np.ndarray, runs: int) -> tuple[np.ndarray, np.ndarray | None]:
-    """(time, run) of each row of ``output_windows``' states (times, runs, n) read as rows, time
-    first: what a model's outputs evaluate row by row (the run None for one run)."""
-    if runs == 1:
-        return times, None
-    return np.repeat(times, runs), np.arange(runs * len(times)) % runs
 
 
 def apply_switches(tb, E, stage, switch_after):

@@ -14,9 +14,9 @@ from scipy.integrate import solve_ivp
 
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
-from ..inputs import ScenarioInputs
+from ..inputs import ScenarioInputs, base_motion_rows
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
-                         output_rows, output_windows, small_matmul, step_nodes)
+                         output_windows, small_matmul, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -125,7 +125,7 @@ class Prepared:
     def scalars(self, functions) -> np.ndarray:
         """The scalar functions of time of Eq. B5's affine form (``term_scalars``) that act on the
         active coordinates, (N, u), at evaluated time functions."""
-        return term_scalars(*functions, self.r)[:, self.used]
+        return term_scalars(*functions, self.r).T[self.used].T
 
     def rows(self, scalars) -> np.ndarray:
         """The rows [-K, -D, f] of Eq. B5 over the active coordinates, (N, a, 2a + 1)."""
@@ -259,7 +259,9 @@ def outputs(preps: list[Prepared], t_out, q, qd, method) -> list[Result]:
     function of its own time's row, so the runs' rows are computed as one."""
     prep = preps[0]
     S, T = len(preps), len(t_out)
-    functions = time_functions(preps, *output_rows(t_out, S))
+    functions = prep.time_functions(t_out)
+    if S > 1:  # each run's spin, the length they share
+        functions = base_motion_rows([p.base for p in preps], t_out) + tuple(np.repeat(v, S) for v in functions[2:])
     omega, omega_dot, length, l_dot, l_ddot = functions
     q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = prep.acceleration(prep.scalars(functions), q, qd)

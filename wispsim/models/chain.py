@@ -6,10 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..equations import modal_acceleration, root_moment, system_matrices
-from ..inputs import ScenarioInputs
+from ..inputs import ScenarioInputs, base_motion_rows
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         integrate_reference, length_limited, magnus_exponents, output_rows, output_windows,
-                         step_nodes)
+                         integrate_reference, length_limited, magnus_exponents, output_windows, step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -208,8 +207,9 @@ def outputs(preps: list[Prepared], tb, zeta, t_out, q, qd, method) -> list[Resul
     S, T = len(preps), len(t_out)
     n_out = prep.plan.stage(t_out)
     n = np.repeat(n_out, S)
-    t, member = output_rows(t_out, S)
-    inputs = chain_inputs(preps, t, n, member)
+    inputs = prep.inputs(t_out, n_out)
+    if S > 1:  # each run's spin, the stages and length they share
+        inputs = base_motion_rows([p.base for p in preps], t_out) + tuple(np.repeat(v, S) for v in inputs[2:])
     omega, omega_dot, d, d_dot, d_ddot = inputs
     q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = modal_acceleration(tb, n, *inputs, zeta, q, qd)

@@ -15,6 +15,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from ..scenario import Scenario, ScenarioError
+from ..simulate import BATCH_RUNS, simulate_batch
 from .sinks import open_sink
 from .spec import MAX_SWEEP_ROWS, METRIC_COLUMNS, SweepSpec, build_scenario, load_spec
 from .table import frame
@@ -49,8 +50,6 @@ def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict
     its discretization-error keys (the table has no such column; it halves a chain row's cost). A
     rejected or failing scenario gives a record with status "error"; nothing raises.
     """
-    from ..simulate import simulate_batch
-
     base = checked_base(base)
     scenarios: list = []
     for _, overrides in items:
@@ -85,7 +84,7 @@ def _chunks(seq: list, size: int) -> list[list]:
 
 
 def _run_inprocess(spec: SweepSpec, todo: list[int], chunk_size: int | None) -> Iterator[tuple[list, Any]]:
-    size = chunk_size or max(1, min(100, math.ceil(len(todo) / 100)))
+    size = chunk_size or max(BATCH_RUNS, min(100, math.ceil(len(todo) / 100)))  # at least a batch
     base = checked_base(spec.base)  # once for the whole sweep
     for rows in _chunks(todo, size):
         yield rows, run_chunk(base, [(r, spec.overrides(r)) for r in rows])
@@ -174,7 +173,8 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
     progress: ``progress(done, total)`` after each chunk (in the calling thread); return False to stop
         early (the DataFrame then holds the rows finished so far).
     cap: the largest number of rows accepted.
-    chunk_size: scenarios per chunk (default: ~1 % of the sweep in-process, ~1/4 per worker on Dask).
+    chunk_size: scenarios per chunk (default in-process: ~1 % of the sweep, at least BATCH_RUNS so that
+        rows of one deployment run as one batch; on Dask ~1/4 per worker).
     on_chunk: ``on_chunk(records)`` with each finished chunk's row records (dicts keyed by column), in
         the calling thread, before ``progress`` (live views).
 
