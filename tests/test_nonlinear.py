@@ -758,20 +758,25 @@ def test_a_trial_stage_that_folds_a_link_is_retried_at_a_quarter_step_down_to_1e
         assert calls == [a] * 12  # one evaluation per trial: each one's first stage, at the step's start
 
 
-def test_each_accepted_step_keeps_its_error_estimate_within_each_blocks_scale(monkeypatch):
-    """The step control: a step is accepted when its error estimate (the step minus its second-order
-    stage u4) is within, for the positions, 1e-3 rtol L + tol max|u|, and for the rates,
+def test_the_step_control_accepts_within_each_blocks_scale_and_sizes_the_next_step_by_the_cube_root(monkeypatch):
+    """The step control. The error estimate of a step (the step minus its second-order stage u4) is
+    measured, for the positions, against 1e-3 rtol L + tol max|u|, for the rates against
     1e-3 rtol L omega_1 + tol max|u'| (omega_1 the chain's first frequency, here the truth's), each
-    block against its own scale. Recorded on every step tried; a step is accepted when the next one
-    starts later. A large deflection of the first mode (the rates' scale kept apart from the
-    positions'), and a start from rest under a small spin (deflections below 1e-5 L: the absolute
-    floor decides the first steps)."""
+    block against its own scale; the step is accepted when the larger ratio r is at most 1. The
+    estimate is O(h^3), so the next step (after a rejection too) is the ladder's rung at or below
+    h min(2, max(0.2, 0.7 r^(-1/3))), within h_max. Recorded on every step tried (a step is rejected
+    when the next one starts at the same time); the counts of accepted and rejected steps are the
+    model's. A large deflection of the first mode (the rates' scale kept apart from the positions'),
+    and a start from rest under a small spin (deflections below 1e-5 L: the absolute floor decides
+    the first steps)."""
     calls = []
     exact_step = _Exponential.step
 
     def recorded(self, f, t, eta, h):
+        if len(calls) > 2000:  # each case takes 20-30 steps
+            raise AssertionError("the step control does not end")
         out = exact_step(self, f, t, eta, h)
-        calls.append((t, self.to_physical(out[0]), self.to_physical(out[1])))
+        calls.append((t, h, self.to_physical(out[0]), self.to_physical(out[1])))
         return out
 
     monkeypatch.setattr(_Exponential, "step", recorded)
@@ -784,17 +789,25 @@ def test_each_accepted_step_keeps_its_error_estimate_within_each_blocks_scale(mo
         y0 = np.zeros(4 * n)
         y0[:n] = Px[:, 0] / np.abs(Px[:, 0]).max() * first_mode * L
         calls.clear()
-        Model(sc, tol=tol, rtol=rtol).propagate(y0, n, np.linspace(0.0, 0.5 * T, 5))
-        worst = 0.0
-        for i, (t, new, est) in enumerate(calls):
-            if i + 1 < len(calls) and calls[i + 1][0] == t:
-                continue  # rejected: the next trial starts at the same time
-            floor = 1e-3 * rtol * L
-            ratios = (np.abs(est[: 2 * n]).max() / (floor + tol * np.abs(new[: 2 * n]).max()),
-                      np.abs(est[2 * n :]).max() / (floor * Ox[0] + tol * np.abs(new[2 * n :]).max()))
-            assert max(ratios) <= 1.0 + 1e-9, (L, t, ratios)
-            worst = max(worst, *ratios)
-        assert worst > 0.3, worst  # the control takes steps close to its bound: measured 0.75, 0.47
+        m = Model(sc, tol=tol, rtol=rtol)
+        end = 0.5 * T
+        m.propagate(y0, n, np.linspace(0.0, end, 5))
+        floor = 1e-3 * rtol * L
+        ratio = [max(np.abs(est[: 2 * n]).max() / (floor + tol * np.abs(new[: 2 * n]).max()),
+                     np.abs(est[2 * n :]).max() / (floor * Ox[0] + tol * np.abs(new[2 * n :]).max()))
+                 for _, _, new, est in calls]
+        rejected = [calls[i + 1][0] == calls[i][0] for i in range(len(calls) - 1)] + [False]
+        assert m.n_rejected == sum(rejected) > 0 and m.n_steps == len(calls) - sum(rejected)
+        assert all(r <= 1.0 + 1e-9 for r, no in zip(ratio, rejected) if not no), L
+        assert all(r > 1.0 - 1e-9 for r, no in zip(ratio, rejected) if no), L
+        assert max(r for r, no in zip(ratio, rejected) if not no) > 0.3  # close to the bound: measured 0.75, 0.47
+        sized = 0
+        for (t, h, _, _), (t_next, h_next, _, _), r in zip(calls[:-1], calls[1:], ratio):
+            if h < end - t and h_next < end - t_next:  # neither step cut short by the segment's end
+                want = _quantise(min(m.h_max, h * min(2.0, max(0.2, 0.7 * r ** (-1.0 / 3.0)))), m.h_max)
+                assert h_next == pytest.approx(want, rel=1e-12), (L, t, r)
+                sized += 1
+        assert sized > 10
 
 
 def test_a_diverging_step_names_its_stage_and_time_and_a_chain_at_rest_stays_at_rest():
