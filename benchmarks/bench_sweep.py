@@ -120,7 +120,7 @@ def chain_breakdown(reps: int = 20) -> str:
          lambda: chain._step_propagators([prep], grid)(0, len(starts))),
         ("stage switches (Eqs. 21-25)",
          lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
-        ("sequential product s_i+1 = E_i s_i (blocked)", lambda: ig.propagate(E, s0[keep][None])),
+        ("the states' recurrence s_i+1 = E_i s_i (banded forward substitution)", lambda: ig.propagate(E, s0[keep][None])),
         ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs([prep], prep.moving, prep.moving_zeta, prep.t_out,
                                                                    res.q[:, None, prep.coords], res.qdot[:, None, prep.coords],
                                                                    "fast")),

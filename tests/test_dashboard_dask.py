@@ -60,7 +60,7 @@ def test_the_sweep_runs_on_the_worker_and_says_so(cluster):
     data = view.source.data
     assert all(s == "ok" for s in data["status"])
     # the same run_chunk, in other chunks: the runs batched together differ, and with them BLAS's
-    # rounding (measured 2e-15 relative)
+    # rounding (measured 3e-15 relative)
     assert dict(zip(data["row"], data["ratio"])) == pytest.approx(inprocess(spec), rel=1e-12, abs=0)
     chunks = math.ceil(6 / min(sweep_view.DASK_CHUNK, math.ceil(6 / 4)))
     assert sum(cluster.executed().values()) - before == chunks  # counted by the worker itself

@@ -1,5 +1,5 @@
 """The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
-oscillator and sorted by scaling power inside), the blocked propagation against the plain product."""
+oscillator and sorted by scaling power inside), the propagation of the states against the plain product."""
 
 import warnings
 
@@ -43,7 +43,7 @@ def test_expm_batch_with_norms_from_zero_to_many_squarings():
     assert np.all(np.abs(got - expected) <= 1e-12 * np.abs(expected).max(axis=(1, 2), keepdims=True))
 
 
-def test_blocked_propagation_is_the_product_of_the_steps():
+def test_propagation_is_the_product_of_the_steps():
     rng = np.random.default_rng(9)
     E = np.eye(5) + 0.1 * rng.normal(size=(101, 5, 5))  # not a multiple of the block length
     s0 = rng.normal(size=5)

@@ -45,7 +45,7 @@ def cluster():
 def assert_same_rows(a, b):
     """Two runs of one sweep in different chunks: equal to round-off. A chunk's scenarios that
     differ only in the spin are computed as one batch (``wispsim.simulate_batch``), and BLAS rounds
-    a row's products differently with its place in the batch: measured 2e-15 relative on Fig. 1."""
+    a row's products differently with its place in the batch: measured 3e-15 relative on Fig. 1."""
     pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-12, atol=0)
 
 

@@ -8,7 +8,8 @@ Fast path (``magnus4``): fourth-order Magnus integrator with two Gauss points pe
 which propagates the modal oscillators exactly for frozen coefficients, so its step is set by how
 fast omega(t), d(t) change (slow), not by the highest modal frequency. The step exponentials are
 computed at once (batched scaling-and-squaring Taylor; along smooth pieces only at a few steps and
-interpolated between, ``wispsim.propagators``); the only serial part is the product (``propagate``).
+interpolated between, ``wispsim.propagators``); the only serial part is the recurrence of the states
+(``propagate``).
 
 Reference path (``reference``): scipy's DOP853 at rtol 1e-10 on each stage, same switches.
 """
@@ -18,7 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from scipy.integrate import solve_ivp
+from scipy.linalg.blas import dtbsv
 
 from .equations import system_matrices
 
@@ -213,37 +216,35 @@ def exponentials(X: np.ndarray) -> np.ndarray:
     return E
 
 
-PROPAGATION_BLOCK = 32
-
-
 def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     """States s_0 .. s_N of s_{i+1} = E_i s_i, of one run or of each of several runs: E (N, n, n)
-    and s0 (n,) -> (N + 1, n), or E (N, runs, n, n) and s0 (runs, n) -> (N + 1, runs, n). Blocked:
-    the products within blocks of 32 steps are formed for all blocks (of every run) at once, then
-    one step per block is serial (a Python loop per step costs more than the arithmetic for these
-    small matrices)."""
+    and s0 (n,) -> (N + 1, n), or E (N, runs, n, n) and s0 (runs, n) -> (N + 1, runs, n).
+
+    The recurrence is the lower block-bidiagonal system [I; -E_0, I; -E_1, I; ...] [s_0; s_1; ...]
+    = [s0; 0; ...], and forward substitution on it is the recurrence itself: one banded triangular
+    solve (BLAS dtbsv, lower bandwidth 2n - 1) runs it in compiled code, where a Python loop of
+    one product per step would cost more than the arithmetic (2.6x faster than products of the
+    steps in blocks with 5 x 5 steps, 1.9x with 9 x 9)."""
     N, n = E.shape[0], E.shape[-1]
     runs = s0.reshape(-1, n)
-    S = len(runs)
-    B = PROPAGATION_BLOCK
-    nb = -(-N // B)
-    Eb = np.empty((S, nb * B, n, n))
-    Eb[:, :N] = E.reshape(N, S, n, n).swapaxes(0, 1)
-    Eb[:, N:] = np.eye(n)
-    Eb = Eb.reshape(S * nb, B, n, n)
-    P = np.empty_like(Eb)
-    P[:, 0] = Eb[:, 0]
-    for j in range(1, B):
-        np.matmul(Eb[:, j], P[:, j - 1], out=P[:, j])
-    totals = P[:, -1].reshape(S, nb, n, n)
-    starts = np.empty((S, nb, n, 1))
-    s = runs[:, :, None]
-    for b in range(nb):
-        starts[:, b] = s
-        s = totals[:, b] @ s
-    inner = (P.reshape(S * nb, B * n, n) @ starts.reshape(S * nb, n, 1)).reshape(S, nb * B, n)[:, :N]
-    states = np.concatenate([runs[:, None, :], inner], axis=1).swapaxes(0, 1)
+    E = E.reshape(N, len(runs), n, n)
+    states = np.empty((N + 1, len(runs), n))
+    for m, s in enumerate(runs):
+        states[:, m] = _forward_substitution(E[:, m], s)
     return states.reshape((N + 1,) + s0.shape)
+
+
+def _forward_substitution(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
+    N, n, _ = E.shape
+    # LAPACK's lower band storage, column by column: column j = i n + c (component c of s_i) holds
+    # A[j + k, j], k = 0 .. 2n - 1; -E_i[r, c] sits at k = n + r - c, so in the flat array at
+    # j 2n + n + r - c = i 2n^2 + n + r + c (2n - 1): a strided view takes all of -E at once. The
+    # entries between (the identity's own block) stay 0; the unit diagonal is not stored.
+    band = np.zeros((N + 1) * n * 2 * n)
+    np.negative(E, out=as_strided(band[n:], shape=E.shape, strides=(8 * 2 * n * n, 8, 8 * (2 * n - 1))))
+    x = np.zeros((N + 1) * n)
+    x[:n] = s0
+    return dtbsv(2 * n - 1, band.reshape((N + 1) * n, 2 * n).T, x, lower=1, diag=1, overwrite_x=1).reshape(N + 1, n)
 
 
 def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):

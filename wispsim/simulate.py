@@ -57,8 +57,8 @@ def simulate_stream(scenario: Scenario | dict, chunk_points: int = 300):
     """Progressive simulation: yields (progress 0..1, Result for the next window of output times).
 
     Windows do not overlap; ``concat_results`` of all parts equals ``simulate(scenario)`` to
-    round-off (1e-12 relative: the blocked propagation groups its products from each window's
-    start). A model that cannot stream (the nonlinear chain) yields one window.
+    round-off (1e-12 relative: each window's propagators are one product, which BLAS rounds with
+    its size). A model that cannot stream (the nonlinear chain) yields one window.
     """
     scenario = _validated(scenario)
     start = time.perf_counter()
