@@ -60,9 +60,9 @@ def chebyshev_rows(u: np.ndarray) -> np.ndarray:
     T = np.empty((PIECE_NODES,) + u.shape)
     T[0] = 1.0
     T[1] = u
+    twice = 2 * u
     for k in range(2, PIECE_NODES):
-        np.multiply(u, T[k - 1], out=T[k])
-        T[k] *= 2
+        np.multiply(twice, T[k - 1], out=T[k])
         T[k] -= T[k - 2]
     return T
 
@@ -178,10 +178,10 @@ class SmoothPropagators:
             every, each = out.reshape(k, -1), out.reshape(k, S, -1)
             members, group_first, group_last = self.piece_members
             for i, g in enumerate(p):
-                series = T[:, edges[i] : edges[i + 1]].T @ self.coef[g]
-                if group_last[g] - group_first[g] == S:
-                    every[first[i] - lo : last[i] - lo] = series
+                basis = T[:, edges[i] : edges[i + 1]].T
+                if group_last[g] - group_first[g] == S:  # every run: written in place
+                    np.matmul(basis, self.coef[g], out=every[first[i] - lo : last[i] - lo])
                 else:
                     each[first[i] - lo : last[i] - lo, members[group_first[g] : group_last[g]]] = \
-                        series.reshape(len(series), -1, each.shape[2])
+                        (basis @ self.coef[g]).reshape(len(basis), -1, each.shape[2])
         return out
