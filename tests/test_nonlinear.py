@@ -468,6 +468,25 @@ def test_calibration_mode_is_the_exact_linearisation_and_counts_its_evaluations(
             assert m.n_rhs == len(calls) == expected
 
 
+def test_calibration_mode_at_one_time_for_two_stages_is_each_chains_own_linearisation():
+    """At a switch the calibration mode is asked for one time by two stages (the last step of one, the
+    first of the next): each gets the truth's linearisation of its own chain, n free particles at
+    d = r + l - n L, in turn for n = 3, 2, 3 at one time of a spin-up."""
+    n, L = 3, 4.0
+    ch, Os, sc, inputs, rise = _spinup_chain(n, L)
+    m = Model(sc, linearised=True)
+    r, t = sc.chain["exit_offset_m"], 0.4 * rise
+    rng = np.random.default_rng(5)
+    for k in (n, n - 1, n):
+        d = r + (n + 1 - k) * L
+        Ju, Jv, a0 = ec.linearize(ec.ChainParams(k, L, RHO, EI, EJ), t,
+                                  ec.Inputs(inputs.omega, inputs.omega_dot, lambda t, d=d: d, lambda t: 0.0, lambda t: 0.0))
+        u, ud = rng.normal(size=2 * k) * 0.5 * L, rng.normal(size=2 * k) * L * Os
+        want = np.concatenate([ud, a0 + Ju @ u + Jv @ ud])
+        got = m.deriv(t, np.concatenate([u, ud]), k)
+        assert np.max(np.abs(got - want)) < 3e-9 * np.max(np.abs(want)), k  # measured 1.4e-10 to 7e-10
+
+
 def test_finite_difference_jacobian_is_the_exact_linearisation():
     """The "fd" linearisation of the exponential integrator: Model.jacobian at the straight chain
     against the truth's [[0, I], [J_u, J_udot]] of the exact chain (centrifugal and gyroscopic terms)."""
