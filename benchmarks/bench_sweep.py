@@ -190,18 +190,14 @@ def main() -> None:
     ap.add_argument("--breakdown", action="store_true", help="only: where one Fig. 1 chain run's CPU goes")
     ap.add_argument("--batches", action="store_true", help="only: CPU per run against the runs computed together")
     args = ap.parse_args()
-    if args.batches:
-        text = batch_sizes()
-        print(text)
-        if args.write_docs:
-            write_block(BATCH_BEGIN, BATCH_END, text)
-        return
-    if args.breakdown:
-        text = chain_breakdown()
-        print(text)
-        if args.write_docs:
-            write_block(BREAK_BEGIN, BREAK_END, text)
-        return
+    for wanted, table, begin, end in ((args.batches, batch_sizes, BATCH_BEGIN, BATCH_END),
+                                      (args.breakdown, chain_breakdown, BREAK_BEGIN, BREAK_END)):
+        if wanted:  # one table alone
+            text = table()
+            print(text)
+            if args.write_docs:
+                write_block(begin, end, text)
+            return
     from distributed import Client
 
     lines = ["| what | chain L = 5 m | continuous beam |", "|---|---|---|"]

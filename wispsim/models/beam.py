@@ -203,7 +203,7 @@ def fast_windows(preps: list[Prepared], chunk_points: int | None):
         yield progress, outputs(preps, times, q, qd, "fast")
 
 
-def time_functions(preps: list[Prepared], t, member) -> tuple:
+def batch_time_functions(preps: list[Prepared], t, member) -> tuple:
     """omega, omega_dot (N, 3), l, l_dot, l_ddot (N,) at times t of the runs ``member`` (one step
     grid: the length is the same for all)."""
     if len(preps) == 1:
@@ -224,8 +224,8 @@ def step_exponents(preps: list[Prepared], grid: StepGrid):
         k = np.floor(position).astype(int)
         hs = grid.h[k]
         t0 = grid.t0[k] + (position - k) * hs
-        sc = prep.scalars(time_functions(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
-                                         np.concatenate([member, member])))
+        sc = prep.scalars(batch_time_functions(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
+                                               np.concatenate([member, member])))
         return magnus_exponents(prep.augmented(sc[: len(k)]), prep.augmented(sc[len(k) :]), hs)
 
     return exponents

@@ -148,7 +148,7 @@ def fast_windows(preps: list[Prepared], chunk_points: int | None):
         yield progress, results
 
 
-def chain_inputs(preps: list[Prepared], t, n, member) -> tuple:
+def batch_inputs(preps: list[Prepared], t, n, member) -> tuple:
     """``ChainStages.inputs`` at times t in stages n of the runs ``member`` (one step grid: the
     length and so d are the same for all)."""
     prep = preps[0]
@@ -172,7 +172,7 @@ def _step_propagators(preps: list[Prepared], grid: StepGrid) -> SmoothPropagator
         k = np.floor(position).astype(int)
         n, hs = np.tile(stage[k], 2), grid.h[k]
         t0 = grid.t0[k] + (position - k) * hs
-        A = augmented_matrices(prep.moving, n, chain_inputs(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
+        A = augmented_matrices(prep.moving, n, batch_inputs(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
                                                             n, np.concatenate([member, member])), prep.moving_zeta)
         return magnus_exponents(A[: len(k)], A[len(k) :], hs)
 
