@@ -172,8 +172,9 @@ def _step_propagators(preps: list[Prepared], grid: StepGrid) -> SmoothPropagator
         k = np.floor(position).astype(int)
         n, hs = np.tile(stage[k], 2), grid.h[k]
         t0 = grid.t0[k] + (position - k) * hs
-        A = augmented_matrices(prep.moving, n, batch_inputs(preps, np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs]),
-                                                            n, np.concatenate([member, member])), prep.moving_zeta)
+        gauss = np.concatenate([t0 + GAUSS[0] * hs, t0 + GAUSS[1] * hs])
+        A = augmented_matrices(prep.moving, n, batch_inputs(preps, gauss, n, np.concatenate([member, member])),
+                               prep.moving_zeta)
         return magnus_exponents(A[: len(k)], A[len(k) :], hs)
 
     return SmoothPropagators(exponents, grid.t0, grid.h, pieces=grid.pieces, members=len(preps))
