@@ -79,10 +79,10 @@ def test_step_nodes_are_the_output_times_and_the_breakpoints_between_them_subdiv
 
 
 def test_length_limited_steps_follow_the_length_timescale_at_both_ends():
-    """l(t) = 20 - 10 cos(t / 5), from rest: each gap of the given nodes split into steps no longer
-    than min(l) / max(|l'|) at the gap's two ends over STEPS_PER_LENGTH_TIMESCALE, speeding up and
-    slowing down, the given nodes kept; at rest (l' = 0 at every node) the nodes unchanged, without
-    a division warning."""
+    """l(t) = 20 - 10 cos(t / 5), from rest: each gap of the given nodes split into the fewest steps
+    no longer than min(l) / max(|l'|) at the gap's two ends over STEPS_PER_LENGTH_TIMESCALE, speeding
+    up and slowing down, the given nodes kept; at rest (l' = 0 at every node) the nodes unchanged,
+    without a division warning."""
     def kinematics(t):
         return 20 - 10 * np.cos(t / 5), 2 * np.sin(t / 5), 0.4 * np.cos(t / 5)
 
@@ -93,6 +93,8 @@ def test_length_limited_steps_follow_the_length_timescale_at_both_ends():
     gap = np.searchsorted(given, nodes[:-1], side="right") - 1
     assert set(given) <= set(nodes) and np.all(np.diff(nodes) <= limit[gap] / STEPS_PER_LENGTH_TIMESCALE * (1 + 1e-12))
     assert len(nodes) > 3 * len(given)  # the check is not trivial
+    fewest = np.ceil(np.diff(given) / (limit / STEPS_PER_LENGTH_TIMESCALE)).astype(int)
+    assert np.array_equal(np.bincount(gap, minlength=len(given) - 1), fewest)  # and no more than needed
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert np.array_equal(length_limited(given, lambda t: (np.full_like(t, 20.0), 0 * t, 0 * t)), given)
