@@ -15,7 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .integrate import small_matmul
+from .integrate import small_matmul_t
 
 _GAUSS_POINTS = 160  # exact to round-off for 8 modes per plane (beta ~ 23.6): products oscillate < 8 periods
 
@@ -220,14 +220,17 @@ def root_moment(mats: BeamMatrices, omega, omega_dot, length, l_dot, l_ddot, r, 
     with, per plane p (rows e_p; the other plane o, s_x = -1, s_y = +1),
     int xi a_p dxi = m1.Qdd + 2 theta J1.Qd + theta_dot J1.Q + theta^2 J2.Q + s_p 2 w3 (m1.Od + theta J1.O)
                      + (the rigid-body and spin terms below), Q = e_p q, O = e_o q.
-    The modal projections (m0.Y, m1.Y, ...) are the columns of one product [q, qd, qdd] @ P."""
+    The modal projections (m0.Y, m1.Y, ...) are the rows of q P_q + qd P_qd + qdd P_qdd, transposed."""
     w1, w2, w3 = omega.T
     wd1, wd2, wd3 = omega_dot.T
     theta = l_dot / length
     theta_dot = l_ddot / length - theta**2
-    # one copy to contiguous rows: the products below cost more on the product's strided columns
-    (m0y, m1y, J1y, J2y, m1x, J1x, m0x, J2x, J1y_d, m1x_d, J1x_d, m1y_d, m1y_dd, m1x_dd) = \
-        np.ascontiguousarray(small_matmul(np.concatenate([q, qd, qdd], axis=1), _moment_projections(mats.nu)).T)
+    P = _moment_projections(mats.nu)
+    nu = mats.nu
+    projections = small_matmul_t(q, P[:nu])
+    projections += small_matmul_t(qd, P[nu : 2 * nu])
+    projections += small_matmul_t(qdd, P[2 * nu :])
+    (m0y, m1y, J1y, J2y, m1x, J1x, m0x, J2x, J1y_d, m1x_d, J1x_d, m1y_d, m1y_dd, m1x_dd) = projections
     perp2 = w1**2 + w2**2
     lever = r / 2 + length / 3
     int_a1 = m1x_dd + 2 * theta * J1x_d + theta_dot * J1x + theta**2 * J2x - 2 * w3 * (m1y_d + theta * J1y) \

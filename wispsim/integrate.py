@@ -83,6 +83,17 @@ def small_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def small_matmul_t(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(a @ b).T as a contiguous (m, N) array, for a tall a (N, k) and a small b (k, m): b.T @ a.T
+    in column blocks below OpenBLAS's threading threshold (``small_matmul``). Its rows are the
+    products' columns, each contiguous for the elementwise work that follows."""
+    cols = max(1, _SINGLE_THREAD_MULADDS // max(1, b.shape[0] * b.shape[1]))
+    out = np.empty((b.shape[1], len(a)))
+    for i in range(0, len(a), cols):
+        np.matmul(b.T, a[i : i + cols].T, out=out[:, i : i + cols])
+    return out
+
+
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
 
 

@@ -16,7 +16,7 @@ from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_f
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs, base_motion_rows
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
-                         output_windows, small_matmul, step_nodes)
+                         output_windows, small_matmul, small_matmul_t, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -286,7 +286,7 @@ def _plane_samples(prep: Prepared, q, rows, moving):
     if not moving:
         return np.zeros((len(q), SHAPE_SAMPLES)), None
     Q = q[:, rows.astype(bool)]
-    return Q @ prep.phi_samples.T, prep.dphi_samples @ Q.T
+    return small_matmul(Q, prep.phi_samples.T), small_matmul_t(Q, prep.dphi_samples.T)
 
 
 def _largest_square_sum(dx, dy, rows: int) -> np.ndarray:
