@@ -239,23 +239,22 @@ def propagate(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
     N, n = E.shape[0], E.shape[-1]
     runs = s0.reshape(-1, n)
     E = E.reshape(N, len(runs), n, n)
-    states = np.empty((N + 1, len(runs), n))
-    for m, s in enumerate(runs):
-        states[:, m] = _forward_substitution(E[:, m], s)
-    return states.reshape((N + 1,) + s0.shape)
-
-
-def _forward_substitution(E: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    N, n, _ = E.shape
     # LAPACK's lower band storage, column by column: column j = i n + c (component c of s_i) holds
     # A[j + k, j], k = 0 .. 2n - 1; -E_i[r, c] sits at k = n + r - c, so in the flat array at
     # j 2n + n + r - c = i 2n^2 + n + r + c (2n - 1): a strided view takes all of -E at once. The
-    # entries between (the identity's own block) stay 0; the unit diagonal is not stored.
-    band = np.zeros((N + 1) * n * 2 * n)
-    np.negative(E, out=as_strided(band[n:], shape=E.shape, strides=(8 * 2 * n * n, 8, 8 * (2 * n - 1))))
-    x = np.zeros((N + 1) * n)
-    x[:n] = s0
-    return dtbsv(2 * n - 1, band.reshape((N + 1) * n, 2 * n).T, x, lower=1, diag=1, overwrite_x=1).reshape(N + 1, n)
+    # entries between (the identity's own block) stay 0; the unit diagonal is not stored. Every run's
+    # band is filled in one pass over E.
+    size = (N + 1) * n * 2 * n
+    bands = np.zeros((len(runs), size))
+    np.negative(E, out=as_strided(bands[:, n:], shape=E.shape,
+                                  strides=(8 * 2 * n * n, 8 * size, 8, 8 * (2 * n - 1))))
+    states = np.empty((N + 1, len(runs), n))
+    for m, s in enumerate(runs):
+        x = np.zeros((N + 1) * n)
+        x[:n] = s
+        states[:, m] = dtbsv(2 * n - 1, bands[m].reshape((N + 1) * n, 2 * n).T, x, lower=1, diag=1,
+                             overwrite_x=1).reshape(N + 1, n)
+    return states.reshape((N + 1,) + s0.shape)
 
 
 def output_windows(t_out, nodes, s0, propagators, run, chunk_points, compose=None, where=None):
