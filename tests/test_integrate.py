@@ -7,7 +7,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, exponentials, expm_batch, length_limited, propagate,
-                              settled_runs, step_nodes)
+                              settled_runs, small_matmul, small_matmul_t, step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -98,3 +98,17 @@ def test_length_limited_steps_follow_the_length_timescale_at_both_ends():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert np.array_equal(length_limited(given, lambda t: (np.full_like(t, 20.0), 0 * t, 0 * t)), given)
+
+
+def test_the_row_blocked_products_are_the_plain_product():
+    """small_matmul (a @ b) and small_matmul_t ((a @ b).T, contiguous) in row blocks of at most 2^18
+    multiply-adds, against einsum's sum over k: a product of one block, and of 17 (62 rows each for a
+    60 x 70 b, the last one partial)."""
+    rng = np.random.default_rng(3)
+    for rows, k, m in ((40, 6, 5), (1000, 60, 70)):
+        a, b = rng.normal(size=(rows, k)), rng.normal(size=(k, m))
+        want = np.einsum("nk,km->nm", a, b)
+        got, got_t = small_matmul(a, b), small_matmul_t(a, b)
+        assert got.shape == (rows, m) and got_t.shape == (m, rows) and got_t.flags.c_contiguous
+        scale = np.abs(want).max()  # round-off of another summation order: measured 4e-16 of it
+        assert np.abs(got - want).max() < 2e-15 * scale and np.abs(got_t - want.T).max() < 2e-15 * scale
