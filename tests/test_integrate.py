@@ -6,8 +6,8 @@ import warnings
 import numpy as np
 from scipy.linalg import expm
 
-from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, exponentials, expm_batch, length_limited, propagate,
-                              settled_runs, small_matmul, small_matmul_t, step_nodes)
+from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, exponentials, expm_batch, length_limited, output_windows,
+                              propagate, settled_runs, small_matmul, small_matmul_t, step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -112,3 +112,21 @@ def test_the_row_blocked_products_are_the_plain_product():
         assert got.shape == (rows, m) and got_t.shape == (m, rows) and got_t.flags.c_contiguous
         scale = np.abs(want).max()  # round-off of another summation order: measured 4e-16 of it
         assert np.abs(got - want).max() < 2e-15 * scale and np.abs(got_t - want.T).max() < 2e-15 * scale
+
+
+def test_output_windows_end_every_chunk_of_outputs_and_hold_the_decay():
+    """output_windows on s' = -s, one run, the output times the step nodes (1 s apart): the windows end
+    at outputs c, 2c, ... and at the last (the first window holds output 0 too); their states are
+    exp(-t). Chunks of 5 of 12 outputs, of 5 of 10 (the last output a chunk's end), of 1, one window
+    (None), and a run of a single output."""
+    for count, chunk, ends in ((12, 5, [5, 10, 11]), (10, 5, [5, 9]), (4, 1, [1, 2, 3]), (4, None, [3]), (1, 5, [0])):
+        t = np.arange(float(count))
+        run = np.arange(max(count - 1, 0))
+        windows = list(output_windows(t, t, np.ones((1, 1)), lambda lo, hi: np.full((hi - lo, 1, 1, 1), np.exp(-1.0)),
+                                      run, chunk))
+        assert [w[1][-1] for w in windows] == [t[e] for e in ends], (count, chunk)
+        assert [w[0] for w in windows] == [e / max(count - 1, 1) for e in ends]
+        times = np.concatenate([w[1] for w in windows])
+        assert np.array_equal(times, t)
+        states = np.concatenate([w[2] for w in windows])
+        assert states.shape == (count, 1, 1) and np.allclose(states[:, 0, 0], np.exp(-t), rtol=1e-14, atol=0)
