@@ -95,6 +95,7 @@ def small_matmul_t(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 17.0)]))  # 1/k!, k = 0..16
+_BLOCKS = _TAYLOR[:16].reshape(4, 4)  # row j: the coefficients of I, Y, Y^2, Y^3 in block j
 
 
 def inf_norms(X: np.ndarray) -> np.ndarray:
@@ -122,27 +123,23 @@ def expm_batch(X: np.ndarray) -> np.ndarray:
     s = np.where(norms > 1.0, np.ceil(np.log2(np.maximum(norms, 1.0))), 0).astype(int)
     order = np.argsort(s, kind="stable")
     s = s[order]
-    Y = X[order]
-    Y *= np.ldexp(1.0, -s)[:, None, None]
-    Y2 = Y @ Y
-    Y3 = Y2 @ Y
-    Y4 = Y2 @ Y2
+    powers = np.empty((3, N, n, n))  # Y, Y^2, Y^3
+    Y = powers[0]
+    np.multiply(X[order], np.ldexp(1.0, -s)[:, None, None], out=Y)
+    np.matmul(Y, Y, out=powers[1])
+    np.matmul(powers[1], Y, out=powers[2])
+    Y4 = powers[1] @ powers[1]
+    # the four blocks c_4j I + c_4j+1 Y + c_4j+2 Y^2 + c_4j+3 Y^3 (j = 0..3) in one product
+    blocks = (_BLOCKS[:, 1:] @ powers.reshape(3, -1)).reshape(4, N, n, n)
     diag = np.arange(n)
-    c = _TAYLOR
-    term = np.empty_like(Y)
-
-    def add_block(E, j):
-        """E += c_4j I + c_4j+1 Y + c_4j+2 Y^2 + c_4j+3 Y^3, in place."""
-        for power, k in ((Y, 1), (Y2, 2), (Y3, 3)):
-            np.multiply(power, c[4 * j + k], out=term)
-            E += term
-        E[:, diag, diag] += c[4 * j]
-
-    E = c[16] * Y4
-    add_block(E, 3)
+    blocks[:, :, diag, diag] += _BLOCKS[:, :1, None]
+    E = _TAYLOR[16] * Y4
+    E += blocks[3]
+    F = np.empty_like(E)
     for j in (2, 1, 0):
-        E = Y4 @ E
-        add_block(E, j)
+        np.matmul(Y4, E, out=F)
+        F += blocks[j]
+        E, F = F, E
     for first in np.searchsorted(s, np.arange(1, s[-1] + 1)):
         E[first:] = E[first:] @ E[first:]
     out = np.empty_like(E)
@@ -210,20 +207,14 @@ def exponentials(X: np.ndarray) -> np.ndarray:
     """exp of each Magnus exponent of a stack (overwritten), each balanced first (``balancing``):
     exp(X) = D exp(D^-1 X D) D^-1, exact."""
     nu = (X.shape[-1] - 1) // 2
-    q, v, one = slice(0, nu), slice(nu, 2 * nu), 2 * nu
-    c = balancing(X)
-    row, col = c[:, :, None], c[:, None, :]
-    X[:, q, v] *= col
-    X[:, v, q] /= row
-    X[:, v, v] *= col / row
-    X[:, v, one] /= c
+    d = np.ones((len(X), X.shape[-1]))
+    d[:, nu : 2 * nu] = balancing(X)
+    scale = d[:, None, :] / d[:, :, None]  # (D^-1 X D)_ij = X_ij d_j / d_i; powers of 2: exact
+    X *= scale
     E = np.empty_like(X)
     for a in range(0, len(E), EXPM_CHUNK):
         E[a : a + EXPM_CHUNK] = expm_batch(X[a : a + EXPM_CHUNK])
-    E[:, q, v] /= col
-    E[:, v, q] *= row
-    E[:, v, v] *= row / col
-    E[:, v, one] *= c
+    E /= scale
     return E
 
 
