@@ -55,6 +55,7 @@ STATIC = "app/static"  # app/static -> ../assets, served by Panel at /app/static
 PLAYER_FRAMES = 240
 BELOW_THE_FOLD_GAP_MS = 30
 BELOW_THE_FOLD_MAX_WAIT_S = 1.0  # how long one such part waits for other sessions' runs
+OWN_RUN_MAX_WAIT_S = 5.0  # ... and for its own session's
 
 PRESET_LABELS = {
     "Fig. 1 — extrusion 15→150 m, ω₁ = 1 deg/s": "fig1",
@@ -358,14 +359,15 @@ def _own_scroll(tab):
 # in parts, each made in a worker thread while the loop answers the others (offloop.py).
 
 
-def _in_turns(steps, below_the_fold=()):
+def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
     """Run ``steps``, one per session callback (each made off the loop: offloop.py), right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
     the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser has
     drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart and each after the runs of the
-    server's sessions under way (waiting BELOW_THE_FOLD_MAX_WAIT_S at most), so that other
-    sessions' updates go first: the browser pulls and draws a smaller page first. All at once
+    server's sessions under way (waiting BELOW_THE_FOLD_MAX_WAIT_S at most) and after the session's
+    own (``own_runs()`` of them, OWN_RUN_MAX_WAIT_S at most; they would wait for the part), so that
+    updates go first: the browser pulls and draws a smaller page first. All at once
     where there is no server session (a test building the app). With every part after onload, a
     page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py); with the parts
     before the runs, 20 sessions changing ω₁ at once while the last pages were still building
@@ -376,7 +378,8 @@ def _in_turns(steps, below_the_fold=()):
             step()
         return
     pending = list(steps)
-    later = {"on": False, "since": 0.0, "building": False}  # building: a step popped, not yet done
+    # building: a step popped, not yet done; deferred: since when the next step waits
+    later = {"on": False, "deferred": None, "building": False}
 
     def schedule():
         if later["on"]:
@@ -385,22 +388,27 @@ def _in_turns(steps, below_the_fold=()):
             doc.add_next_tick_callback(next_step)
 
     async def next_step():
-        if later["on"] and runs_in_flight() and time.monotonic() - later["since"] < BELOW_THE_FOLD_MAX_WAIT_S:
-            schedule()
-            return
+        if later["on"]:
+            now = time.monotonic()
+            if later["deferred"] is None:
+                later["deferred"] = now
+            waited = now - later["deferred"]
+            if (own_runs() and waited < OWN_RUN_MAX_WAIT_S
+                    or runs_in_flight() and waited < BELOW_THE_FOLD_MAX_WAIT_S):
+                schedule()
+                return
         later["building"] = True
         try:
             await off_loop(doc, pending.pop(0))
         finally:
-            later["building"] = False
-        later["since"] = time.monotonic()
+            later.update(building=False, deferred=None)
         if pending:
             schedule()
 
     def drawn():
         idle = not pending and not later["building"]  # else the chain under way goes on with them
         pending.extend(below_the_fold)
-        later.update(on=True, since=time.monotonic())
+        later["on"] = True
         if idle and pending:
             schedule()
 
@@ -660,7 +668,7 @@ def _contents(template, sidebar, main):
         lambda: single.append(_limits_card(state)),
         lambda: sidebar.extend([controls.card("advanced"), files_card()]),
         heap.page_built,
-    ])
+    ], own_runs=lambda: state.runs_in_flight)
     if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
         state.ready = idle_event(pn.state.curdoc).wait
         heap.session_opened()

@@ -10,14 +10,16 @@ in ``UI_FIELDS`` below. A field the user did not touch keeps the exact value of 
 
 Runs: ``request_run()`` schedules ``run()`` on the event loop (``param``'s async executor, which
 Panel points at the server's loop). ``run()`` validates synchronously, then advances the solver
-in a worker thread (``asyncio.to_thread``) until a window is due in the views; a generation
-counter drops the windows and results of runs that a newer request has superseded.
+until a window is due in the views, in a worker process of the server (``use_solver_processes``,
+solver_pool.py) or else a worker thread (``asyncio.to_thread``); a generation counter drops the
+windows and results of runs that a newer request has superseded.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import math
@@ -46,6 +48,7 @@ STREAM_CHUNK_POINTS = 300
 STREAM_PUSH_INTERVAL_S = 0.15
 
 from wispsim import concat_results, simulate_stream
+from solver_pool import SolverProcesses
 
 
 @dataclass(frozen=True)
@@ -188,13 +191,41 @@ def stream(scenario: Scenario, chunk_points: int = STREAM_CHUNK_POINTS):
     A paper preset as shipped is solved once per server process and then answered from memory in
     one window: the solver is deterministic, and every page opens on one. Results are shared
     between sessions, so nothing may write into their arrays."""
-    if not _preset_keys:
-        _preset_keys.update(wispsim.preset(name).to_json() for name in PRESET_NAMES)
     key = scenario.to_json()
     if key in _preset_results:
         return _replay(_preset_results[key])
     it = simulate_stream(scenario, chunk_points=chunk_points)
-    return _recorded(key, it) if key in _preset_keys else it
+    return _recorded(key, it) if _is_preset(key) else it
+
+
+def _is_preset(key: str) -> bool:
+    if not _preset_keys:
+        _preset_keys.update(wispsim.preset(name).to_json() for name in PRESET_NAMES)
+    return key in _preset_keys
+
+
+_solver: SolverProcesses | None = None
+
+
+def use_solver_processes(n: int) -> None:
+    """Runs requested from the event loop (``AppState.run``) solve in ``n`` worker processes
+    (solver_pool.py), started now; 0: in this process's threads (tests, scripts)."""
+    global _solver
+    if _solver is not None:
+        _solver.shutdown()
+    _solver = SolverProcesses(n) if n > 0 else None
+
+
+def _remote_run(scenario: Scenario):
+    """The run of ``scenario`` in a solver process, or None where it runs here: no processes (or
+    none started yet), or a paper preset (answered from memory, or recorded by ``stream`` the
+    first time)."""
+    if _solver is None:
+        return None
+    key = scenario.to_json()
+    if key in _preset_results or _is_preset(key):
+        return None
+    return _solver.run(key, STREAM_PUSH_INTERVAL_S, STREAM_CHUNK_POINTS)
 
 
 def _replay(result):
@@ -339,6 +370,7 @@ class AppState(param.Parameterized):
         # session's page is being built in a worker thread (main.py), which no other change to the
         # session's document may meet
         self.ready = _no_wait
+        self.runs_in_flight = 0  # this session's runs being computed or published (``run``)
         self._suspend = 0
         self._base: dict = Scenario.from_dict(wispsim.PRESETS["fig1"]).to_dict()
         self._loaded_ui: dict = {}
@@ -435,7 +467,8 @@ class AppState(param.Parameterized):
     def request_run(self):
         """Schedule a run of the current widget values on the event loop (or run it now if none)."""
         self._requested_at = time.perf_counter()
-        param.parameterized.async_executor(self.run)
+        self.runs_in_flight += 1  # from now: the page's parts that can wait give it the loop first
+        param.parameterized.async_executor(functools.partial(self.run, requested=True))
 
     def run_sync(self):
         """Run now, blocking (the first page and tests); the same steps as ``run`` without the thread."""
@@ -443,10 +476,10 @@ class AppState(param.Parameterized):
         begun = self._begin()
         if begun is None:
             return
-        gen, scn, it = begun
+        gen, scn = begun
         run = _RunBuffer()
         try:
-            for item in it:
+            for item in stream(scn):
                 run.add(*item)
             self._finish(gen, scn, run)
         except Exception as exc:  # noqa: BLE001 - reported in the banner, session keeps working
@@ -454,14 +487,18 @@ class AppState(param.Parameterized):
             return
         self._publish_beam(gen, self._beam_run(scn) if self._beam_wanted(scn) else None)
 
-    async def run(self):
-        """Validate, then stream the solver's windows from a worker thread; drop superseded runs."""
+    async def run(self, requested: bool = False):
+        """Validate, then stream the solver's windows from a worker process (or thread); drop
+        superseded runs. ``requested``: scheduled by ``request_run``, which counted it already."""
         global _runs_in_flight
         _runs_in_flight += 1
+        if not requested:
+            self.runs_in_flight += 1
         try:
             await self._run()
         finally:
             _runs_in_flight -= 1
+            self.runs_in_flight -= 1
 
     @contextlib.asynccontextmanager
     async def _publishing(self):
@@ -474,13 +511,20 @@ class AppState(param.Parameterized):
             begun = self._begin()
         if begun is None:
             return
-        gen, scn, it = begun
+        gen, scn = begun
+        remote = _remote_run(scn)
+        it = stream(scn) if remote is None else None
         run = _RunBuffer()
         try:
             while True:
-                ended = await asyncio.to_thread(self._advance, gen, it, run)
+                if remote is None:
+                    ended = await asyncio.to_thread(self._advance, gen, it, run)
+                else:
+                    windows, ended = await remote.advance()
+                    for window in windows:
+                        run.add(*window)
                 if gen != self.generation:  # superseded by a newer request: drop it
-                    it.close()
+                    (it if remote is None else remote).close()
                     return
                 if ended:
                     break
@@ -522,7 +566,7 @@ class AppState(param.Parameterized):
             self.message = ""
         self.param.update(running=True, progress=0.0, nonlinear_result=None, nonlinear_message="")
         self.started = (gen, scn)
-        return gen, scn, stream(scn)
+        return gen, scn
 
     def _finish(self, gen, scn, run):
         if gen != self.generation:

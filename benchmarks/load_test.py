@@ -266,6 +266,7 @@ class SessionStats:
     index: int
     open_s: float = float("nan")
     latencies: list[float] = field(default_factory=list)
+    starts: list[float] = field(default_factory=list)  # when each update was asked for (time.monotonic)
     errors: list[str] = field(default_factory=list)
 
 
@@ -390,6 +391,7 @@ class SessionDriver:
         if _text(self.summary) == before:
             return
         self.stats.latencies.append(time.perf_counter() - t0)
+        self.stats.starts.append(time.monotonic() - (time.perf_counter() - t0))
         self.loop.remove_timeout(handle)
         self._pending = None
         for a in self.alerts:
@@ -444,6 +446,7 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
             f"{out['rss_sessions_open_mib']:.0f} MiB; load for {duration:g} s")
         stop_at = time.monotonic() + duration
         cpu0, own0, t0 = server.cpu_s(), _own_cpu_s(), time.monotonic()
+        out["load_started_at"] = t0
         for d in drivers:
             d.go(stop_at)
         time.sleep(duration)
@@ -472,8 +475,11 @@ def _one_round(server: Server, rnd: int, sessions: int, duration: float, max_upd
     out["rss_after_cleanup_mib"] = server.rss() / MIB
     lat = [x for st in stats for x in st.latencies]
     opens = [st.open_s for st in stats if st.open_s == st.open_s]
+    go_at = out.get("load_started_at", 0.0)
     out.update(
         latencies=lat,
+        first_latencies=[st.latencies[0] for st in stats if st.latencies],
+        timeline=sorted((round(t - go_at, 3), round(x, 4)) for st in stats for t, x in zip(st.starts, st.latencies)),
         errors=[f"round {rnd} session {st.index}: {e}" for st in stats for e in st.errors],
         updates=len(lat), updates_per_session_min=min((len(st.latencies) for st in stats), default=0),
         open_p50_s=percentile(opens, 0.5), open_max_s=max(opens) if opens else float("nan"),
@@ -525,12 +531,18 @@ def run(sessions: int = 20, duration: float = 60.0, max_updates: int = 1000, upd
         report["server_shutdown_s"] = server.shutdown_s
         report["server_log"] = str(server.log_path)
     lat = [x for r in per_round for x in r.pop("latencies")]
+    first = [x for r in per_round for x in r.pop("first_latencies")]
+    later = sorted(lat)
+    for x in first:  # the latencies of each session's second and later updates
+        later.remove(x)
     last = per_round[-1] if per_round else {}
     report.update(
         updates=len(lat),
         updates_per_session_min=min((r["updates_per_session_min"] for r in per_round), default=0),
         latency_p50_s=percentile(lat, 0.50), latency_p95_s=percentile(lat, 0.95),
         latency_max_s=max(lat) if lat else float("nan"),
+        first_update_p50_s=percentile(first, 0.50), first_update_max_s=max(first) if first else float("nan"),
+        later_updates_p95_s=percentile(later, 0.95),
         latency_mean_s=statistics.fmean(lat) if lat else float("nan"),
         throughput_updates_per_s=len(lat) / (duration * max(len(per_round), 1)),
         open_p50_s=percentile([r["open_p50_s"] for r in per_round], 0.5),
@@ -559,6 +571,9 @@ def format_report(r: dict) -> str:
         f"fewest in one session {r.get('updates_per_session_min', 0)})",
         f"update latency p50 {r.get('latency_p50_s', nan):.2f} s, p95 {r.get('latency_p95_s', nan):.2f} s, "
         f"max {r.get('latency_max_s', nan):.2f} s",
+        f"each session's first update (all at once, right after the pages opened) p50 "
+        f"{r.get('first_update_p50_s', nan):.2f} s, max {r.get('first_update_max_s', nan):.2f} s; "
+        f"the later updates' p95 {r.get('later_updates_p95_s', nan):.2f} s",
         f"session open p50 {r.get('open_p50_s', nan):.2f} s, max {r.get('open_max_s', nan):.2f} s",
         f"CPU during the load (cores busy): server {r.get('server_cpu_cores', nan):.2f}, this client "
         f"{r.get('client_cpu_cores', nan):.2f}; machine load average {r.get('machine_load_avg', nan):.1f} "
