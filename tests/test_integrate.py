@@ -1,13 +1,15 @@
 """The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
 oscillator and sorted by scaling power inside), the propagation of the states against the plain product."""
 
+import re
 import warnings
 
 import numpy as np
+import pytest
 from scipy.linalg import expm
 
-from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, exponentials, expm_batch, length_limited, output_windows,
-                              propagate, settled_runs, small_matmul, small_matmul_t, step_nodes)
+from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, DivergenceError, exponentials, expm_batch, length_limited,
+                              output_windows, propagate, settled_runs, small_matmul, small_matmul_t, step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -130,3 +132,18 @@ def test_output_windows_end_every_chunk_of_outputs_and_hold_the_decay():
         assert np.array_equal(times, t)
         states = np.concatenate([w[2] for w in windows])
         assert states.shape == (count, 1, 1) and np.allclose(states[:, 0, 0], np.exp(-t), rtol=1e-14, atol=0)
+
+
+def test_output_windows_name_the_first_non_finite_state():
+    """A propagator that makes the state NaN from the step starting at 3 s: the run stops with the
+    node where the state first is not finite, and ``where``'s words about it when given."""
+    t = np.arange(8.0)
+
+    def propagators(lo, hi):
+        E = np.full((hi - lo, 1, 1, 1), np.exp(-1.0))
+        E[np.arange(lo, hi) >= 3] = np.nan
+        return E
+
+    for where, words in ((None, ""), (lambda i: f" (node {i})", " (node 4)")):
+        with pytest.raises(DivergenceError, match=re.escape(f"non-finite state at t = 4 s{words}") + "$"):
+            list(output_windows(t, t, np.ones((1, 1)), propagators, np.arange(7), 3, where=where))
