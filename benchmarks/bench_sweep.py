@@ -122,7 +122,7 @@ def chain_breakdown(reps: int = 20) -> str:
          lambda: ig.apply_switches(prep.moving, E.copy(), stage, switch_after)),
         ("the states' recurrence s_i+1 = E_i s_i (banded forward substitution)", lambda: ig.propagate(E, s0[keep][None])),
         ("outputs (Eqs. 8-9, 26, 28-32)", lambda: chain.outputs([prep], prep.moving, prep.moving_zeta, prep.t_out,
-                                                                   res.q[:, None, prep.coords], res.qdot[:, None, prep.coords],
+                                                                   res.q[None, :, prep.coords], res.qdot[None, :, prep.coords],
                                                                    "fast")),
         ("summary (peaks, link rotation)", lambda: Result.summary.func(res) and Result.link_rotation.func(res)),
     ]

@@ -21,10 +21,10 @@ def output_times(total: float, dt: float) -> np.ndarray:
 
 
 def base_motion_rows(runs: list["ScenarioInputs"], t) -> tuple[np.ndarray, np.ndarray]:
-    """omega, omega_dot of several runs at the same times t, one row per (time, run), time first:
-    (len(t) x len(runs), 3) each, the rows of runs computed together (``wispsim.simulate_batch``)."""
+    """omega, omega_dot of several runs at the same times t, one row per (run, time), run first:
+    (len(runs) x len(t), 3) each, the rows of runs computed together (``wispsim.simulate_batch``)."""
     omega, omega_dot = zip(*(run.base_motion(t) for run in runs))
-    return np.stack(omega, axis=1).reshape(-1, 3), np.stack(omega_dot, axis=1).reshape(-1, 3)
+    return np.concatenate(omega), np.concatenate(omega_dot)
 
 
 class ScenarioInputs:

@@ -27,6 +27,8 @@ from ..step_grid import StepGrid, step_grid
 # Deflected shape for the 3D view and the slope (validity) check: points along the beam at
 # xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
 SHAPE_SAMPLES = 32
+_AT_REST = np.zeros(SHAPE_SAMPLES)
+_AT_REST.flags.writeable = False
 # Magnus steps: at most 1 s, 1/150 of the inputs' timescale (as the chain's), and at most
 # MAX_PHASE_PER_STEP_RAD of the fastest kept mode and FIRST_MODE_PHASE_PER_STEP_RAD of the first
 # at the current length. Unlike the chain's, the beam's stiffness diag(Omega^2) itself drifts with
@@ -198,8 +200,9 @@ def fast_windows(preps: list[Prepared], chunk_points: int | None):
     propagators = SmoothPropagators(step_exponents(preps, steps), steps.t0, steps.h, pieces=steps.pieces,
                                     members=len(preps))
     for progress, times, states in output_windows(prep.t_out, steps.nodes, s, propagators, steps.run, chunk_points):
-        q, qd = np.zeros((len(times), len(preps), nu)), np.zeros((len(times), len(preps), nu))
-        q[:, :, act], qd[:, :, act] = states[:, :, :a_], states[:, :, a_ : 2 * a_]
+        by_run = states.swapaxes(0, 1)
+        q, qd = np.zeros((len(preps), len(times), nu)), np.zeros((len(preps), len(times), nu))
+        q[:, :, act], qd[:, :, act] = by_run[:, :, :a_], by_run[:, :, a_ : 2 * a_]
         yield progress, outputs(preps, times, q, qd, "fast")
 
 
@@ -250,18 +253,18 @@ def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result
             raise DivergenceError(f"reference integration failed ({ta:.6g}..{tb:.6g} s): {sol.message}")
         out[mask] = sol.y.T[np.searchsorted(eval_t, t_out[mask])]
         y = sol.y[:, -1]
-    return outputs([prep], t_out, out[:, None, :nu], out[:, None, nu:], "reference")[0]
+    return outputs([prep], t_out, out[None, :, :nu], out[None, :, nu:], "reference")[0]
 
 
 def outputs(preps: list[Prepared], t_out, q, qd, method) -> list[Result]:
     """Tip deflections (Eq. B1 at xi = 1), root moment from the inertia loads (Eq. B9), shape, slope
-    of runs with one ``batch_key`` (q, qd: (times, runs, nu)), one Result per run; every output is a
+    of runs with one ``batch_key`` (q, qd: (runs, times, nu)), one Result per run; every output is a
     function of its own time's row, so the runs' rows are computed as one."""
     prep = preps[0]
     S, T = len(preps), len(t_out)
     functions = prep.time_functions(t_out)
     if S > 1:  # each run's spin, the length they share
-        functions = base_motion_rows([p.base for p in preps], t_out) + tuple(np.repeat(v, S) for v in functions[2:])
+        functions = base_motion_rows([p.base for p in preps], t_out) + tuple(np.tile(v, S) for v in functions[2:])
     omega, omega_dot, length, l_dot, l_ddot = functions
     q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = prep.acceleration(prep.scalars(functions), q, qd)
@@ -269,22 +272,22 @@ def outputs(preps: list[Prepared], t_out, q, qd, method) -> list[Result]:
     (x, dx), (y, dy) = (_plane_samples(prep, q, rows, moving)
                         for rows, moving in zip((prep.mats.ex, prep.mats.ey), prep.base.moving_planes()))
     slope = np.arctan(np.sqrt(_largest_square_sum(dx, dy, S * T)) / length)
-    length, n, d = length[::S], np.full(T, SHAPE_SAMPLES), np.full(T, prep.r)
+    length, n, d = length[:T], np.full(T, SHAPE_SAMPLES), np.full(T, prep.r)
     return [Result(scenario=p.scenario, t=t_out, length=length, n_links=n, d=d, tip_x=x[rows, 0], tip_y=y[rows, 0],
                    root_moment_1=M1[rows], root_moment_2=M2[rows], q=q[rows], qdot=qd[rows], x_particles=x[rows],
                    y_particles=y[rows], omega=omega[rows], switch_times=np.zeros(0),
                    deployment_duration=p.plan.t_end, link_length=0.0, exit_offset=p.r, model="continuum",
                    method=method, sample_spacing=length / SHAPE_SAMPLES, slope=slope[rows],
                    notes=unused_fields(p.scenario))
-            for p, rows in zip(preps, (slice(m, None, S) for m in range(S)))]
+            for p, rows in zip(preps, (slice(m * T, (m + 1) * T) for m in range(S)))]
 
 
 def _plane_samples(prep: Prepared, q, rows, moving):
     """One plane's deflections at the shape samples (T, SHAPE_SAMPLES) and its xi-slopes there,
-    sample first (SHAPE_SAMPLES, T); zeros and None for a plane at rest
-    (``ScenarioInputs.moving_planes``)."""
+    sample first (SHAPE_SAMPLES, T); for a plane at rest (``ScenarioInputs.moving_planes``) zeros,
+    read-only (one row broadcast), and None."""
     if not moving:
-        return np.zeros((len(q), SHAPE_SAMPLES)), None
+        return np.broadcast_to(_AT_REST, (len(q), SHAPE_SAMPLES)), None
     Q = q[:, rows.astype(bool)]
     return small_matmul(Q, prep.phi_samples.T), small_matmul_t(Q, prep.dphi_samples.T)
 
@@ -292,8 +295,8 @@ def _plane_samples(prep: Prepared, q, rows, moving):
 def _largest_square_sum(dx, dy, rows: int) -> np.ndarray:
     """max over the samples (axis 0) of dx^2 + dy^2 (a plane at rest given as None); overwrites dx, dy."""
     moving = [d for d in (dx, dy) if d is not None]
-    if len(moving) < 2:
-        return np.abs(moving[0]).max(axis=0) ** 2 if moving else np.zeros(rows)
+    if len(moving) < 2:  # the largest |d| without a temporary |d|
+        return np.maximum(moving[0].max(axis=0), -moving[0].min(axis=0)) ** 2 if moving else np.zeros(rows)
     dx *= dx
     dy *= dy
     dx += dy

@@ -141,7 +141,8 @@ def fast_windows(preps: list[Prepared], chunk_points: int | None):
 
     for progress, times, states in output_windows(prep.t_out, grid.nodes, s, propagators, grid.run, chunk_points,
                                                   switches, where):
-        results = outputs(preps, prep.moving, prep.moving_zeta, times, states[:, :, :a_], states[:, :, a_ : 2 * a_],
+        by_run = states.swapaxes(0, 1)
+        results = outputs(preps, prep.moving, prep.moving_zeta, times, by_run[:, :, :a_], by_run[:, :, a_ : 2 * a_],
                           "fast")
         for result in results:
             result.q, result.qdot = (_all_coordinates(prep, v) for v in (result.q, result.qdot))
@@ -195,46 +196,46 @@ def reference(prep: Prepared, **solver) -> Result:
                 for i in range(len(edges) - 1)]
     states = integrate_reference(prep.tb, segments, prep.inputs, prep.zeta, prep.initial_state(), prep.t_out, **solver)
     nu = prep.tb.nu
-    return outputs([prep], prep.tb, prep.zeta, prep.t_out, states[:, None, :nu], states[:, None, nu : 2 * nu],
+    return outputs([prep], prep.tb, prep.zeta, prep.t_out, states[None, :, :nu], states[None, :, nu : 2 * nu],
                    "reference")[0]
 
 
 def outputs(preps: list[Prepared], tb, zeta, t_out, q, qd, method) -> list[Result]:
     """Eqs. 8-9 (particle deflections), 28-29 (tip), 26 (q''), 30-32 (root moment), from the modal
     coordinates of ``tb`` (all of them, or those that move) of runs with one ``batch_key`` (q, qd:
-    (times, runs, coordinates)), one Result per run; every output is a function of its own time's
+    (runs, times, coordinates)), one Result per run; every output is a function of its own time's
     row, so the runs' rows are computed as one."""
     prep = preps[0]
     S, T = len(preps), len(t_out)
     n_out = prep.plan.stage(t_out)
-    n = np.repeat(n_out, S)
+    n = np.tile(n_out, S)
     inputs = prep.inputs(t_out, n_out)
     if S > 1:  # each run's spin, the stages and length they share
-        inputs = base_motion_rows([p.base for p in preps], t_out) + tuple(np.repeat(v, S) for v in inputs[2:])
+        inputs = base_motion_rows([p.base for p in preps], t_out) + tuple(np.tile(v, S) for v in inputs[2:])
     omega, omega_dot, d, d_dot, d_ddot = inputs
+    x, y = (v.reshape(S * T, -1) for v in particle_deflections(tb, n_out, q))
     q, qd = q.reshape(S * T, -1), qd.reshape(S * T, -1)
     qdd = modal_acceleration(tb, n, *inputs, zeta, q, qd)
     M1, M2 = root_moment(tb, n, omega, omega_dot, d, d_dot, d_ddot, prep.r, q, qd, qdd)
-    x, y = particle_deflections(tb, n, q)
-    length, d = prep.plan.kinematics(t_out)[0], d[::S]
+    length, d = prep.plan.kinematics(t_out)[0], d[:T]
     return [Result(scenario=p.scenario, t=t_out, length=length, n_links=n_out, d=d, tip_x=x[rows, 0], tip_y=y[rows, 0],
                    root_moment_1=M1[rows], root_moment_2=M2[rows], q=q[rows], qdot=qd[rows], x_particles=x[rows],
                    y_particles=y[rows], omega=omega[rows], switch_times=p.plan.switch_times,
                    deployment_duration=p.plan.t_end, link_length=p.L, exit_offset=p.r, model="linear", method=method)
-            for p, rows in zip(preps, (slice(m, None, S) for m in range(S)))]
+            for p, rows in zip(preps, (slice(m * T, (m + 1) * T) for m in range(S)))]
 
 
 def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:
-    """x_k, y_k of P_1..P_n (Eqs. 8-9) at each output, NaN beyond n: the modal matrices of each run of
-    outputs in one stage times that run's q (a gather of the stage's matrices per output would copy
-    n_max x nu numbers per output)."""
-    x = np.full((len(n), tb.n_max), np.nan)
-    y = np.full((len(n), tb.n_max), np.nan)
+    """x_k, y_k of P_1..P_n (Eqs. 8-9) at each output, NaN beyond n (q: (..., outputs, nu), the
+    stages n: (outputs,)): the modal matrices of each run of outputs in one stage times that run's q
+    (a gather of the stage's matrices per output would copy n_max x nu numbers per output)."""
+    x = np.full(q.shape[:-1] + (tb.n_max,), np.nan)
+    y = np.full(q.shape[:-1] + (tb.n_max,), np.nan)
     starts = np.flatnonzero(np.diff(n, prepend=-1))
     for a, b in zip(starts, np.append(starts[1:], len(n))):
         k = n[a]
-        x[a:b, :k] = q[a:b] @ tb.A[k - 1, :k].T
-        y[a:b, :k] = q[a:b] @ tb.B[k - 1, :k].T
+        x[..., a:b, :k] = q[..., a:b, :] @ tb.A[k - 1, :k].T
+        y[..., a:b, :k] = q[..., a:b, :] @ tb.B[k - 1, :k].T
     return x, y
 
 
