@@ -41,9 +41,9 @@ def test_a_batch_gives_each_scenario_its_own_run(model, initial_state):
     scenarios = _scenarios(model, initial_state)
     batched = wispsim.simulate_batch(scenarios)
     for b, sc in zip(batched, scenarios):
-        # measured 1.2e-13 of each signal's peak (the beam's M1; the chain's 0): BLAS rounds a
+        # measured 7.5e-14 of each signal's peak (the beam's M1; the chain's 0): BLAS rounds a
         # row's product differently with its place among the batch's rows
-        _assert_same(b, wispsim.simulate(sc), 5e-13)
+        _assert_same(b, wispsim.simulate(sc), 3e-13)
     if model == "linear":  # the chain's results carry the beam's peaks, as simulate's do
         assert all("discretization_error" in b.summary for b in batched)
 
@@ -68,7 +68,7 @@ def test_a_mixed_batch_keeps_its_order_errors_and_models():
     assert isinstance(out[2], wispsim.ScenarioError) and "chain.modes" in str(out[2])
     assert [r.model for i, r in enumerate(out) if i != 2] == ["continuum", "continuum", "linear", "nonlinear"]
     for i in (0, 1, 3):
-        _assert_same(out[i], wispsim.simulate(scs[i]), 5e-13)
+        _assert_same(out[i], wispsim.simulate(scs[i]), 3e-13)
     assert np.array_equal(out[4].root_moment, wispsim.simulate(scs[4]).root_moment)  # run alone
 
 
