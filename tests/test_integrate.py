@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, DivergenceError, exponentials, expm_batch, length_limited,
-                              output_windows, propagate, settled_runs, small_matmul, small_matmul_t, step_nodes)
+from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, DivergenceError, balancing, exponentials, expm_batch,
+                              length_limited, output_windows, propagate, settled_runs, small_matmul, small_matmul_t,
+                              step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -147,3 +148,20 @@ def test_output_windows_name_the_first_non_finite_state():
     for where, words in ((None, ""), (lambda i: f" (node {i})", " (node 4)")):
         with pytest.raises(DivergenceError, match=re.escape(f"non-finite state at t = 4 s{words}") + "$"):
             list(output_windows(t, t, np.ones((1, 1)), propagators, np.arange(7), 3, where=where))
+
+
+def test_balancing_is_the_power_of_two_nearest_each_oscillators_frequency_and_1_at_rest():
+    """The factor of coordinate k of s = [q, q', 1] is 2^round(log2(sqrt(|X_q'k qk| / |X_qk q'k|))):
+    for an oscillator q'' = -w^2 q stepped by h (entries h and -w^2 h), the power of two nearest w
+    on a log scale; 1 for a coordinate whose pair holds a zero (at rest, or constant), without a
+    division warning."""
+    w = np.array([3.0, 0.3, 40.0, 5.0, 1.0])
+    X = np.zeros((1, 11, 11))
+    X[0, np.arange(5), 5 + np.arange(5)] = 0.1
+    X[0, 5 + np.arange(5), np.arange(5)] = -w**2 * 0.1
+    X[0, 8, 3] = 0.0  # the fourth oscillator's stiffness entry zero
+    X[0, 4, 9] = X[0, 9, 4] = 0.0  # the fifth coordinate constant: both entries zero
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        c = balancing(X)
+    assert np.array_equal(c, [[4.0, 0.25, 32.0, 1.0, 1.0]])
