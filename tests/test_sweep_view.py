@@ -118,12 +118,12 @@ def test_async_run_updates_progress_and_can_be_stopped(monkeypatch):
 
     real_chunk = sweep_run.run_chunk
 
-    def slow_chunk(base, items):  # 0.3 s per chunk (of 8 rows: a batch), so the 0.25 s poll sees it part-way
+    def slow_chunk(base, items):  # 0.3 s per chunk (of 16 rows: two batches), so the 0.25 s poll sees it part-way
         time.sleep(0.3)
         return real_chunk(base, items)
 
     monkeypatch.setattr(sweep_run, "run_chunk", slow_chunk)
-    view = small_view([], nx=4, ny=6)  # three chunks
+    view = small_view([], nx=6, ny=8)  # three chunks
     seen = []
     real_refresh = view.refresh
 
@@ -137,7 +137,7 @@ def test_async_run_updates_progress_and_can_be_stopped(monkeypatch):
     asyncio.run(view._on_run_click())
     assert not view.running and view.run_button.disabled is False
     assert seen[-1] < 100 and "stopped" in view.status.object  # stopped part-way
-    assert 0 < sum(s == "ok" for s in view.source.data["status"]) < 24
+    assert 0 < sum(s == "ok" for s in view.source.data["status"]) < 48
     assert view.__panel__() is view.__panel__()  # one layout per view
 
 
@@ -179,7 +179,7 @@ def test_the_default_grid_shows_the_boundary_and_zoom_narrows_to_it():
 
 
 def test_live_updates_are_patches_that_end_equal_to_the_full_table(monkeypatch):
-    view = small_view([], nx=4, ny=3)
+    view = small_view([], nx=6, ny=4)  # two chunks of at most 16 rows
     patches = []
     cds = type(view.source)
     real_patch = cds.patch

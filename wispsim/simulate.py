@@ -103,7 +103,8 @@ def simulate_batch(scenarios, beam_peaks: bool = True) -> list:
             results[i] = exc
     for (name, _), members in groups.items():
         prep = members[0][1]
-        size = max(1, min(BATCH_RUNS, BATCH_FLOATS // (len(prep.steps().nodes) * prep.state_size**2)))
+        most = max(1, min(BATCH_RUNS, BATCH_FLOATS // (len(prep.steps().nodes) * prep.state_size**2)))
+        size = -(-len(members) // -(-len(members) // most))  # batches of even sizes: 10 runs as 5 + 5, not 8 + 2
         for k in range(0, len(members), size):
             _run_batch(MODELS[name], members[k : k + size], results)
     if beam_peaks:

@@ -84,7 +84,7 @@ def _chunks(seq: list, size: int) -> list[list]:
 
 
 def _run_inprocess(spec: SweepSpec, todo: list[int], chunk_size: int | None) -> Iterator[tuple[list, Any]]:
-    size = chunk_size or max(BATCH_RUNS, min(100, math.ceil(len(todo) / 100)))  # at least a batch
+    size = chunk_size or max(2 * BATCH_RUNS, min(100, math.ceil(len(todo) / 100)))  # at least two batches
     base = checked_base(spec.base)  # once for the whole sweep
     for rows in _chunks(todo, size):
         yield rows, run_chunk(base, [(r, spec.overrides(r)) for r in rows])
@@ -173,8 +173,8 @@ def sweep(spec, scheduler=None, workers: int | None = None, out=None, resume: bo
     progress: ``progress(done, total)`` after each chunk (in the calling thread); return False to stop
         early (the DataFrame then holds the rows finished so far).
     cap: the largest number of rows accepted.
-    chunk_size: scenarios per chunk (default in-process: ~1 % of the sweep, at least BATCH_RUNS so that
-        rows of one deployment run as one batch; on Dask ~1/4 per worker).
+    chunk_size: scenarios per chunk (default in-process: ~1 % of the sweep, at least 2 x BATCH_RUNS so
+        that rows of one deployment run as batches; on Dask ~1/4 per worker).
     on_chunk: ``on_chunk(records)`` with each finished chunk's row records (dicts keyed by column), in
         the calling thread, before ``progress`` (live views).
 
