@@ -168,3 +168,18 @@ def test_a_sweeps_rows_of_one_deployment_run_as_batches_and_equal_simulate(model
         for c in ("peak_tip_x_m", "peak_tip_y_m", "peak_root_moment_Nm", "root_moment_ratio", "peak_link_rotation_rad"):
             assert df.loc[row, c] == pytest.approx(one[c], rel=1e-12, abs=0), (row, c)
         assert df.loc[row, "linear_valid"] == one["linear_valid"]
+
+
+@pytest.mark.parametrize("model", ["linear", "continuum"])
+def test_a_batch_of_spin_tables_gives_each_its_own_run(model):
+    """Tables of the same times (one step grid) with other rates: each run's table is its own (the
+    ramp that constant spins and spin-ups share does not apply)."""
+    base = _scenarios(model)[0].to_dict()
+    times = [0.0, 100.0, 250.0, 400.0]
+    tables = ([[0.0, 0.0, 0.0], [0.01, 0.005, 0.002], [0.02, 0.0, 0.004], [0.02, 0.0, 0.004]],
+              [[0.0, 0.0, 0.0], [0.002, 0.02, 0.001], [0.004, 0.03, 0.0], [0.01, 0.03, 0.002]],
+              [[0.0, 0.0, 0.0], [0.01, 0.01, 0.01], [0.005, 0.02, 0.015], [0.0, 0.02, 0.01]])
+    scenarios = [wispsim.Scenario.from_dict({**base, "spin": {"kind": "table", "table_t_s": times,
+                                                               "table_omega_rad_s": w}}) for w in tables]
+    for b, sc in zip(wispsim.simulate_batch(scenarios), scenarios):
+        _assert_same(b, wispsim.simulate(sc), 3e-13)

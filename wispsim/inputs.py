@@ -20,11 +20,27 @@ def output_times(total: float, dt: float) -> np.ndarray:
     return t
 
 
+def batch_base_motion(runs: list["ScenarioInputs"], t: np.ndarray, member: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """omega, omega_dot (N, 3) at times t (N,) of the runs ``member`` (N,), for runs computed
+    together (``wispsim.simulate_batch``). Constant spins and spin-ups of one rise time share their
+    ramp (``SpinHistory.ramp``), which is then computed once for every row; tables run by run."""
+    spins = [run.spin for run in runs]
+    first = spins[0]
+    if first.kind != "table" and all(s.kind == first.kind and s.rise_time == first.rise_time for s in spins):
+        ramp, ramp_rate = first.ramp(t)
+        final = np.stack([s.omega_final for s in spins])[member]
+        return ramp[:, None] * final, ramp_rate[:, None] * final
+    omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
+    for m, spin in enumerate(spins):
+        rows = np.flatnonzero(member == m)
+        omega[rows], omega_dot[rows] = spin(t[rows])
+    return omega, omega_dot
+
+
 def base_motion_rows(runs: list["ScenarioInputs"], t) -> tuple[np.ndarray, np.ndarray]:
     """omega, omega_dot of several runs at the same times t, one row per (run, time), run first:
-    (len(runs) x len(t), 3) each, the rows of runs computed together (``wispsim.simulate_batch``)."""
-    omega, omega_dot = zip(*(run.base_motion(t) for run in runs))
-    return np.concatenate(omega), np.concatenate(omega_dot)
+    (len(runs) x len(t), 3) each."""
+    return batch_base_motion(runs, np.tile(t, len(runs)), np.repeat(np.arange(len(runs)), len(t)))
 
 
 class ScenarioInputs:

@@ -41,6 +41,17 @@ class SpinHistory:
             return self.table_t
         return np.zeros(0)
 
+    def ramp(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r(t), r'(t)) with omega = r w and omega_dot = r' w, for the constant and spin-up kinds:
+        the same for every final vector w of one kind and rise time."""
+        if self.kind == "constant":
+            return np.ones(t.shape), np.zeros(t.shape)
+        Tr = self.rise_time
+        tc = np.clip(t, 0.0, Tr)
+        ramp = (tc - Tr / (2 * math.pi) * np.sin(2 * math.pi * tc / Tr)) / Tr
+        ramp_rate = np.where((t >= 0) & (t < Tr), (1 - np.cos(2 * math.pi * tc / Tr)) / Tr, 0.0)
+        return ramp, ramp_rate
+
     @property
     def settled_time(self) -> float:
         """Time after which omega is constant and omega_dot = 0 (the end of the ramp or the table)."""
@@ -53,14 +64,8 @@ class SpinHistory:
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(omega, omega_dot), each of shape t.shape + (3,)."""
         t = np.asarray(t, float)
-        if self.kind == "constant":
-            w = np.broadcast_to(self.omega_final, t.shape + (3,)).copy()
-            return w, np.zeros_like(w)
-        if self.kind == "spinup":
-            Tr = self.rise_time
-            tc = np.clip(t, 0.0, Tr)
-            ramp = (tc - Tr / (2 * math.pi) * np.sin(2 * math.pi * tc / Tr)) / Tr
-            ramp_rate = np.where((t >= 0) & (t < Tr), (1 - np.cos(2 * math.pi * tc / Tr)) / Tr, 0.0)
+        if self.kind != "table":
+            ramp, ramp_rate = self.ramp(t)
             return ramp[..., None] * self.omega_final, ramp_rate[..., None] * self.omega_final
         interp = _pchip(self.table_t.tobytes(), self.table_omega.tobytes())
         tc = np.clip(t, self.table_t[0], self.table_t[-1])

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
-from ..inputs import ScenarioInputs, base_motion_rows
+from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
                          output_windows, small_matmul, small_matmul_t, step_nodes)
 from ..motion import SpinHistory
@@ -211,11 +211,7 @@ def batch_time_functions(preps: list[Prepared], t, member) -> tuple:
     grid: the length is the same for all)."""
     if len(preps) == 1:
         return preps[0].time_functions(t)
-    omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
-    for m, prep in enumerate(preps):
-        rows = np.flatnonzero(member == m)
-        omega[rows], omega_dot[rows] = prep.base.base_motion(t[rows])
-    return (omega, omega_dot) + tuple(preps[0].base.length(t))
+    return batch_base_motion([p.base for p in preps], t, member) + tuple(preps[0].base.length(t))
 
 
 def step_exponents(preps: list[Prepared], grid: StepGrid):

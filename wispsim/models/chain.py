@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..equations import modal_acceleration, root_moment, system_matrices
-from ..inputs import ScenarioInputs, base_motion_rows
+from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
                          integrate_reference, length_limited, magnus_exponents, output_windows, step_nodes)
 from ..modal import tables
@@ -152,15 +152,10 @@ def fast_windows(preps: list[Prepared], chunk_points: int | None):
 def batch_inputs(preps: list[Prepared], t, n, member) -> tuple:
     """``ChainStages.inputs`` at times t in stages n of the runs ``member`` (one step grid: the
     length and so d are the same for all)."""
-    prep = preps[0]
+    inputs = preps[0].inputs(t, n)
     if len(preps) == 1:
-        return prep.inputs(t, n)
-    omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
-    for m, p in enumerate(preps):
-        rows = np.flatnonzero(member == m)
-        omega[rows], omega_dot[rows] = p.spin(t[rows])
-    length, l_dot, l_ddot = prep.plan.kinematics(t)
-    return omega, omega_dot, prep.r + length - n * prep.L, l_dot, l_ddot
+        return inputs
+    return batch_base_motion([p.base for p in preps], t, member) + inputs[2:]
 
 
 def _step_propagators(preps: list[Prepared], grid: StepGrid) -> SmoothPropagators:
