@@ -183,3 +183,27 @@ def test_a_batch_of_spin_tables_gives_each_its_own_run(model):
                                                                "table_omega_rad_s": w}}) for w in tables]
     for b, sc in zip(wispsim.simulate_batch(scenarios), scenarios):
         _assert_same(b, wispsim.simulate(sc), 3e-13)
+
+
+def test_batches_are_of_even_sizes_within_the_memory_bound(monkeypatch):
+    import importlib
+    import math
+
+    from wispsim.models import beam
+
+    simulate_module = importlib.import_module("wispsim.simulate")
+    sizes = []
+    batch = beam.simulate_batch
+    monkeypatch.setattr(beam, "simulate_batch", lambda preps: sizes.append(len(preps)) or batch(preps))
+    fig1 = wispsim.preset("fig1").with_overrides({"model": "continuum", "deployment.hold_s": 0.0})
+    rates = [fig1.with_overrides({"spin.omega_rad_s": [math.radians(0.2 * (k + 1)), 0.0, 0.0]}) for k in range(10)]
+    wispsim.simulate_batch(rates)
+    assert sizes == [5, 5]  # BATCH_RUNS = 8: two batches, not 8 + 2
+    sizes.clear()
+    # one run's propagators alone: steps x n^2 floats (n = 5: one plane moves)
+    from wispsim.inputs import ScenarioInputs
+
+    one = len(beam.Prepared(ScenarioInputs(rates[0])).steps().nodes) * 25
+    monkeypatch.setattr(simulate_module, "BATCH_FLOATS", 3 * one)
+    wispsim.simulate_batch(rates)
+    assert sorted(sizes) == [2, 2, 3, 3]  # at most 3 within the bound, evenly: 10 in four batches

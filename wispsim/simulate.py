@@ -104,9 +104,10 @@ def simulate_batch(scenarios, beam_peaks: bool = True) -> list:
     for (name, _), members in groups.items():
         prep = members[0][1]
         most = max(1, min(BATCH_RUNS, BATCH_FLOATS // (len(prep.steps().nodes) * prep.state_size**2)))
-        size = -(-len(members) // -(-len(members) // most))  # batches of even sizes: 10 runs as 5 + 5, not 8 + 2
-        for k in range(0, len(members), size):
-            _run_batch(MODELS[name], members[k : k + size], results)
+        count = -(-len(members) // most)  # batches of even sizes: 10 runs as 5 + 5, not 8 + 2
+        bounds = [len(members) * k // count for k in range(count + 1)]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            _run_batch(MODELS[name], members[a:b], results)
     if beam_peaks:
         chains = [i for i, r in enumerate(results) if isinstance(r, Result) and r.model == "linear"]
         beams = simulate_batch([_as_beam(results[i].scenario) for i in chains], beam_peaks=False)
