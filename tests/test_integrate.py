@@ -9,8 +9,8 @@ import pytest
 from scipy.linalg import expm
 
 from wispsim.integrate import (STEPS_PER_LENGTH_TIMESCALE, DivergenceError, balancing, exponentials, expm_batch,
-                              length_limited, output_windows, propagate, settled_runs, small_matmul, small_matmul_t,
-                              step_nodes)
+                              inf_norms, length_limited, output_windows, propagate, settled_runs, small_matmul,
+                              small_matmul_t, step_nodes)
 
 
 def _exponents(rng, count, modes):
@@ -29,8 +29,9 @@ def _exponents(rng, count, modes):
 
 
 def test_exponentials_of_balanced_exponents_are_scipys():
+    """1100 exponents: three chunks of expm_batch's (512), the last one partial."""
     rng = np.random.default_rng(7)
-    X = _exponents(rng, 300, 4)
+    X = _exponents(rng, 1100, 4)
     expected = np.array([expm(x) for x in X])
     got = exponentials(X.copy())
     scale = np.abs(expected).max(axis=(1, 2), keepdims=True)
@@ -44,6 +45,18 @@ def test_expm_batch_with_norms_from_zero_to_many_squarings():
     expected = np.array([expm(x) for x in X])
     got = expm_batch(X)
     assert np.all(np.abs(got - expected) <= 1e-12 * np.abs(expected).max(axis=(1, 2), keepdims=True))
+
+
+def test_inf_norms_are_the_largest_row_sums_and_a_single_exponential_is_scipys():
+    """inf_norms against numpy's inf-norm of each matrix; expm_batch of a stack of one matrix (norm
+    5.3: three squarings) against scipy, and of none."""
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(6, 5, 5))
+    assert np.allclose(inf_norms(X), np.linalg.norm(X, np.inf, axis=(1, 2)), rtol=1e-15, atol=0)
+    one = rng.normal(size=(1, 5, 5))
+    want = expm(one[0])
+    assert np.abs(expm_batch(one)[0] - want).max() < 1e-13 * np.abs(want).max()  # measured 2e-14
+    assert expm_batch(np.zeros((0, 5, 5))).shape == (0, 5, 5)
 
 
 def test_propagation_is_the_product_of_the_steps():
