@@ -8,6 +8,7 @@ plots, 3D view, files, URL and library around it.
 
 from __future__ import annotations
 
+import asyncio
 import functools
 import html
 import io
@@ -34,7 +35,7 @@ import sweep_view  # noqa: E402
 from state import LABELS, UI_BY_NAME, AppState, runs_in_flight  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
-from offloop import idle_event, off_loop  # noqa: E402
+from offloop import builder_then_document, idle_event, off_loop  # noqa: E402
 import heap  # noqa: E402 - after the imports: freezes what they made (heap.py)
 import panel_patches  # noqa: E402,F401
 import gil  # noqa: E402,F401
@@ -367,7 +368,10 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
     drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart and each after the runs of the
     server's sessions under way (waiting BELOW_THE_FOLD_MAX_WAIT_S at most) and after the session's
     own (``own_runs()`` of them, OWN_RUN_MAX_WAIT_S at most; they would wait for the part), so that
-    updates go first: the browser pulls and draws a smaller page first. All at once
+    updates go first: the browser pulls and draws a smaller page first. Those parts are not session
+    callbacks: each takes a free builder thread and then its session's document
+    (``builder_then_document``), so that the session's messages do not wait behind other pages'
+    parts queued for the threads. All at once
     where there is no server session (a test building the app). With every part after onload, a
     page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py); with the parts
     before the runs, 20 sessions changing ω₁ at once while the last pages were still building
@@ -382,13 +386,18 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
     later = {"on": False, "deferred": None, "building": False}
 
     def schedule():
-        if later["on"]:
-            doc.add_timeout_callback(next_step, BELOW_THE_FOLD_GAP_MS)
+        if later["on"]:  # outside the session's callbacks: builder_then_document takes the document
+            asyncio.get_running_loop().call_later(BELOW_THE_FOLD_GAP_MS / 1000, _task, next_step)
         else:
-            doc.add_next_tick_callback(next_step)
+            doc.add_next_tick_callback(locked_step)
 
-    async def next_step():
+    async def locked_step():  # a session callback: it holds the session's document
+        await next_step(locked=True)
+
+    async def next_step(locked=False):
         if later["on"]:
+            if doc.session_context.destroyed:
+                return
             now = time.monotonic()
             if later["deferred"] is None:
                 later["deferred"] = now
@@ -399,7 +408,8 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
                 return
         later["building"] = True
         try:
-            await off_loop(doc, pending.pop(0))
+            step = pending.pop(0)
+            await (off_loop(doc, step) if locked else builder_then_document(doc, step))
         finally:
             later.update(building=False, deferred=None)
         if pending:
@@ -412,9 +422,18 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
         if idle and pending:
             schedule()
 
-    doc.add_next_tick_callback(next_step)
+    doc.add_next_tick_callback(locked_step)
     if below_the_fold:
         pn.state.onload(drawn)
+
+
+_tasks: set = set()
+
+
+def _task(coroutine_function):
+    task = asyncio.ensure_future(coroutine_function())
+    _tasks.add(task)  # the loop keeps only a weak reference
+    task.add_done_callback(_tasks.discard)
 
 
 def _build_on_first_view(tabs: pn.Tabs, builders: dict):
@@ -433,8 +452,8 @@ def _build_on_first_view(tabs: pn.Tabs, builders: dict):
         doc = pn.state.curdoc
         if doc is None or doc.session_context is None:
             fill()
-        else:  # a large part: built off the loop like the page's parts
-            doc.add_next_tick_callback(functools.partial(off_loop, doc, fill))
+        else:  # a large part: built off the loop like the page's parts below the fold
+            _task(functools.partial(builder_then_document, doc, fill))
 
     tabs.param.watch(on_active, "active")
 

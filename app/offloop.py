@@ -45,27 +45,42 @@ async def off_loop(doc, step):
     The session's runs wait for the part too (``AppState.ready``): with parts below the fold not
     holding them, Panel logged updates made from the loop while the part's thread owned the
     document (benchmarks/load_test.py, 5-40 errors in some runs)."""
+    async with _free:
+        await _part(doc, step)
+
+
+async def builder_then_document(doc, step) -> None:
+    """``off_loop`` for a part scheduled outside the session's callbacks: it takes a free builder
+    thread first and the session's document (its lock) after, so that the session's messages, a
+    user's edit among them, do not wait behind the parts of other sessions queued for the threads
+    (benchmarks/load_test.py: edits handled up to 3.6 s after they were sent, each behind its
+    session's part queued with the document held). Nothing if the session went away."""
+    async with _free:
+        with set_curdoc(doc):
+            await doc.session_context.with_locked_document(lambda _: _part(doc, step))
+
+
+async def _part(doc, step):
     def work():
         pn.state._thread_id_[doc] = threading.get_ident()
         pn.state._connected[doc] = True
         with set_curdoc(doc):
             step()
 
-    async with _free:
-        owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
-        idle = idle_event(doc)
-        idle.clear()
-        doc.hold("combine")
-        # no thread's until the worker takes it: from here Panel defers the loop's changes too
-        pn.state._thread_id_[doc] = NO_THREAD
-        try:
-            with heap.building():
-                await asyncio.get_running_loop().run_in_executor(_builders, contextvars.copy_context().run, work)
-        finally:
-            pn.state._thread_id_[doc] = owner
-            if connected is None:
-                pn.state._connected.pop(doc, None)
-            else:
-                pn.state._connected[doc] = connected
-            doc.unhold()
-            idle.set()
+    owner, connected = pn.state._thread_id_.get(doc), pn.state._connected.get(doc)
+    idle = idle_event(doc)
+    idle.clear()
+    doc.hold("combine")
+    # no thread's until the worker takes it: from here Panel defers the loop's changes too
+    pn.state._thread_id_[doc] = NO_THREAD
+    try:
+        with heap.building():
+            await asyncio.get_running_loop().run_in_executor(_builders, contextvars.copy_context().run, work)
+    finally:
+        pn.state._thread_id_[doc] = owner
+        if connected is None:
+            pn.state._connected.pop(doc, None)
+        else:
+            pn.state._connected[doc] = connected
+        doc.unhold()
+        idle.set()
