@@ -425,9 +425,35 @@ def test_image_serve_command_end_to_end(image_server):
     took = time.monotonic() - t0
     assert rc == 0, f"exit code {rc} after SIGTERM:\n{_log(image_server)}"
     assert took < 10, f"took {took:.1f} s to stop (docker stop's default grace period is 10 s)"
-    with pytest.raises(ProcessLookupError):
-        os.killpg(proc.pid, 0)
+    # the rest of the group within the grace period: the solver's worker processes end on the
+    # signal but stay in the group as zombies until the init process reaps them once panel, their
+    # parent, has gone (measured 2.4 s here; docker's init reaps at once)
+    deadline = t0 + 10
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _group_alive(proc.pid), f"left running after SIGTERM: {_group_members(proc.pid)}"
     assert "Traceback" not in _log(image_server), _log(image_server)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _group_members(pgid: int) -> list[str]:
+    """The command lines of the processes in a process group (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid:
+                out.append((stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
 
 
 def test_compose_file_structure():
