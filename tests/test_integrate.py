@@ -134,8 +134,9 @@ def test_output_windows_end_every_chunk_of_outputs_and_hold_the_decay():
     """output_windows on s' = -s, one run, the output times the step nodes (1 s apart): the windows end
     at outputs c, 2c, ... and at the last (the first window holds output 0 too); their states are
     exp(-t). Chunks of 5 of 12 outputs, of 5 of 10 (the last output a chunk's end), of 1, one window
-    (None), and a run of a single output."""
-    for count, chunk, ends in ((12, 5, [5, 10, 11]), (10, 5, [5, 9]), (4, 1, [1, 2, 3]), (4, None, [3]), (1, 5, [0])):
+    (None) of 4 and of 2 outputs, and a run of a single output."""
+    cases = ((12, 5, [5, 10, 11]), (10, 5, [5, 9]), (4, 1, [1, 2, 3]), (4, None, [3]), (2, None, [1]), (1, 5, [0]))
+    for count, chunk, ends in cases:
         t = np.arange(float(count))
         run = np.arange(max(count - 1, 0))
         windows = list(output_windows(t, t, np.ones((1, 1)), lambda lo, hi: np.full((hi - lo, 1, 1, 1), np.exp(-1.0)),
