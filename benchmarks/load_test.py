@@ -591,6 +591,13 @@ def format_report(r: dict) -> str:
 
 
 DOCS = ROOT / "docs" / "docker.md"
+# the A/B of this change, measured with this script alternating the two apps (see capacity_section)
+BEFORE_AFTER = ("five pairs of runs at load average 2.1-5.5 gave p95 1.31 / 2.96, 1.82 / 1.92, 1.57 / 0.83, "
+                "3.25 / 3.80 and 1.75 / 1.39 s (after / before; the first two with one solver process and no other "
+                "change, the last with all of them), and the later updates' p95 0.29 / 1.21, 0.25 / 1.20, "
+                "0.45 / 0.62, 0.51 / 1.33 and 1.18 / 0.27 s. The later updates gained in four pairs of five; the "
+                "first updates, which set the p95, are slower or faster with the machine's load (p50 0.8-4.7 s "
+                "in either code) more than with the change")
 SECTION = "## Capacity / scale-out"
 
 
@@ -598,6 +605,7 @@ def capacity_section(reports: list[dict], command: str) -> str:
     """The "Capacity / scale-out" section of docs/docker.md: one row per server-process count."""
     r0 = reports[0]
     rows = [f"| {r['num_procs']} | {r['latency_p50_s']:.2f} / {r['latency_p95_s']:.2f} / {r['latency_max_s']:.2f} s | "
+            f"{r['first_update_p50_s']:.2f} / {r['first_update_max_s']:.2f} s | {r['later_updates_p95_s']:.2f} s | "
             f"{r['throughput_updates_per_s']:.2f} | {r['errors']} | {r['open_p50_s']:.1f} s | "
             f"{r['server_cpu_cores']:.2f} | {r['rss_peak_mib']:.0f} MiB | {r['machine_load_avg']:.1f} |" for r in reports]
     return "\n".join([
@@ -608,24 +616,25 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "from setting the value to the summary changing in that session. The runs are one after the other on "
         f"the same {r0['cpu_count']}-core machine, which other work shared (its load average at the end of each "
         "run is in the table, and slows every figure: compare the rows, not machines).", "",
-        "| server processes | update latency p50 / p95 / max | updates/s | errors | session open p50 | "
-        "server CPU (cores busy) | server RSS, peak | machine load |",
-        "|---|---|---|---|---|---|---|---|", *rows, "", *_summary_lines(reports),
-        "- The p95 is set by the first round, when all sessions change ω₁ at the same moment, right after the "
-        "last pages opened: each run goes to a worker thread once and comes back when its result (or a "
-        "window worth showing) is ready, and the parts of a page below the fold wait for the runs under way "
-        "(at most 1 s each); before, every solver window of every run waited its turn on the event loop "
-        "behind the pages still being built, and that round's updates took 2-3 s.",
-        "- Each part of a page is made in one of two worker threads (app/offloop.py) while the event loop "
-        "answers the other sessions; a session's own runs wait for its part under way.",
-        "- Measured alternating with the code before the parts moved to worker threads (`--procs 1`, load "
-        "average 3.2-5.3): p95 1.15 and 2.03 s before, 1.78 and 2.86 s after, p50 0.21-0.22 s before, "
-        "0.17-0.18 s after. A session's own runs wait for its part under way, which the other threads slow. "
-        "Parts below the fold that did not hold them gave 1.6 s (three runs), but Panel then logged "
-        "updates made from the event loop while a part's thread owned the document: not kept.",
+        "| server processes | update latency p50 / p95 / max | each session's first update p50 / max | "
+        "later updates p95 | updates/s | errors | session open p50 | server CPU (cores busy) | server RSS, peak "
+        "| machine load |",
+        "|---|---|---|---|---|---|---|---|---|---|", *rows, "", *_summary_lines(reports),
+        "- The p95 is set by each session's first update: every session changes ω₁ at the same moment, right "
+        "after the last pages opened, while those pages' parts below the fold are still being built (the "
+        "columns apart). Each part of a page is made in one of two worker threads (app/offloop.py) while the "
+        "event loop answers the other sessions; a session's runs wait for its part under way, and its parts "
+        "below the fold wait for its runs (5 s at most) and for the other sessions' (1 s at most).",
+        "- The runs solve in worker processes of each server process (app/solver_pool.py; "
+        "`WISPSIM_SOLVER_PROCS`, default 2, at most the cores): in threads of the server, the solver (~15 ms "
+        "of CPU for a Fig. 1 run with the continuous beam's peaks beside it) held the interpreter lock about "
+        "a third of the server's time (sampled with py-spy), and every session's update waited for it. A "
+        "worker costs ~100 MiB (in the RSS column).",
+        "- Measured alternating with the code before the solver processes (`--procs 1`, the same machine and "
+        "hour): " + BEFORE_AFTER + ".",
         "- One process runs every session's Python (building pages, validating, serialising updates) on one "
-        "event loop, and the solver in threads that share its interpreter lock: it uses at most about one "
-        "core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
+        "event loop and the page builders' threads, which share its interpreter lock: it uses at most about "
+        "one core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
         "same port; the kernel hands each new connection to one of them and a session lives in the process "
         "its websocket reached. Use at most one per core.",
         "- A browser's page request and its websocket are two connections: when they reach different "
