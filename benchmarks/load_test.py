@@ -662,6 +662,15 @@ def _summary_lines(reports: list[dict]) -> list[str]:
             f"p95 {statistics.median(r['latency_p95_s'] for r in rs):.2f} s, "
             f"{statistics.median(r['throughput_updates_per_s'] for r in rs):.2f} updates/s"
             for n, rs in sorted(by.items())) + ".")
+    if 1 in by and 2 in by:
+        p95 = {n: statistics.median(r["latency_p95_s"] for r in by[n]) for n in (1, 2)}
+        cpu = max(r["server_cpu_cores"] for r in reports)
+        rss = {n: statistics.median(r["rss_peak_mib"] for r in by[n]) for n in (1, 2)}
+        lines.append(f"What the second process buys here: p95 {p95[2]:.2f} s against {p95[1]:.2f} s "
+                     f"({p95[2] / p95[1]:.2f}x), for {rss[2]:.0f} MiB against {rss[1]:.0f} MiB (its own solver "
+                     f"workers and sessions). The server used at most {cpu:.2f} of a core on average over a run: "
+                     "the first updates' burst, not a lasting load, sets the p95 here, and a second process helps "
+                     "where the event loop stays busy (more sessions, more cores).")
     errors = [(r["num_procs"], e) for r in reports for e in r.get("error_messages", [])]
     if errors:
         lines.append(f"Errors: {len(errors)} of {sum(r['updates'] for r in reports)} updates, "
