@@ -26,24 +26,19 @@ _live: dict = {}  # run id -> the run's window generator
 
 
 class RunFailed(Exception):
-    """A run's exception that does not cross processes as it is (wispsim's ScenarioError does
-    not unpickle): its type name and what rebuilds it."""
+    """A run's exception that does not cross processes as it is: what it said."""
 
-    def __init__(self, kind: str, detail):
-        super().__init__(kind, detail)
-        self.kind, self.detail = kind, detail
+    def __init__(self, detail: str):
+        super().__init__(detail)
+        self.detail = detail
 
 
 def _portable(exc: BaseException) -> BaseException:
-    from wispsim import ScenarioError
-
-    if isinstance(exc, ScenarioError):
-        return RunFailed("ScenarioError", exc.errors)
     try:
         pickle.loads(pickle.dumps(exc))
         return exc
     except Exception:  # noqa: BLE001 - any exception that does not round-trip
-        return RunFailed("RuntimeError", repr(exc))
+        return RunFailed(repr(exc))
 
 
 def advance(run_id: int, push_interval_s: float, scenario_json: str | None = None, chunk_points: int = 300):
@@ -134,7 +129,7 @@ class RemoteRun:
         pool._runs[i] += 1
 
     async def advance(self):
-        from wispsim import ScenarioError, SimulationError
+        from wispsim import SimulationError
 
         start, self._start = self._start, None
         worker = self.pool._workers[self.i]
@@ -148,8 +143,6 @@ class RemoteRun:
             raise SimulationError("the solver's worker process stopped (out of memory?); try again") from None
         except RunFailed as exc:
             self._done()
-            if exc.kind == "ScenarioError":
-                raise ScenarioError(exc.detail) from None
             raise RuntimeError(exc.detail) from None
         except BaseException:  # cancelled: the worker may still hold the run
             self.close()

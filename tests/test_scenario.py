@@ -175,3 +175,12 @@ def test_valid_scenarios_never_crash_and_invalid_ones_raise_the_validators_error
     for name in ("tip_x", "tip_y", "root_moment", "length"):
         assert np.all(np.isfinite(getattr(r, name))), name
     assert math.isfinite(r.summary["peak_root_moment_Nm"])
+
+
+def test_a_scenario_error_crosses_processes_as_itself():
+    import pickle
+
+    err = ScenarioError([("spin.omega_rad_s", "value 9 is out of range"), ("output.dt_s", "must be > 0")])
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is ScenarioError and back.errors == err.errors and str(back) == str(err)
+    assert back.field == "spin.omega_rad_s"

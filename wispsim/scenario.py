@@ -40,6 +40,11 @@ class ScenarioError(ValueError):
     def field(self) -> str:
         return self.errors[0][0]
 
+    def __reduce__(self):
+        # rebuilt from its errors, not from its message: it crosses processes (Dask workers, the
+        # dashboard's solver workers) as itself
+        return ScenarioError, (self.errors,)
+
 
 @dataclass(frozen=True)
 class Field:
