@@ -41,7 +41,7 @@ def test_a_batch_gives_each_scenario_its_own_run(model, initial_state):
     scenarios = _scenarios(model, initial_state)
     batched = wispsim.simulate_batch(scenarios)
     for b, sc in zip(batched, scenarios):
-        # measured 7.5e-14 of each signal's peak (the beam's M1; the chain's 0): BLAS rounds a
+        # measured 8.4e-14 of each signal's peak (the beam's M1; the chain's 0): BLAS rounds a
         # row's product differently with its place among the batch's rows
         _assert_same(b, wispsim.simulate(sc), 3e-13)
     if model == "linear":  # the chain's results carry the beam's peaks, as simulate's do

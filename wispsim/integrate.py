@@ -69,15 +69,16 @@ def settled_runs(h: np.ndarray, steady: int) -> tuple[np.ndarray, np.ndarray]:
 _SINGLE_THREAD_MULADDS = 1 << 18
 
 
-def small_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def small_matmul(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """a @ b for a tall a (N, k) and a small b (k, m), in row blocks below OpenBLAS's threading
     threshold (~2^18 multiply-adds): its threads spin while they wait, so a threaded product of
     this kind costs several times the CPU of a single-threaded one (and waits for a core on a
-    loaded machine); einsum's own loop is eight times slower."""
+    loaded machine); einsum's own loop is eight times slower. ``out``: where to write it."""
     rows = max(1, _SINGLE_THREAD_MULADDS // max(1, b.shape[0] * b.shape[1]))
-    if len(a) <= rows:
-        return a @ b
-    out = np.empty((len(a), b.shape[1]))
+    if out is None:
+        if len(a) <= rows:
+            return a @ b
+        out = np.empty((len(a), b.shape[1]))
     for i in range(0, len(a), rows):
         np.matmul(a[i : i + rows], b, out=out[i : i + rows])
     return out
@@ -130,7 +131,7 @@ def expm_batch(X: np.ndarray) -> np.ndarray:
     np.matmul(powers[1], Y, out=powers[2])
     Y4 = powers[1] @ powers[1]
     # the four blocks c_4j I + c_4j+1 Y + c_4j+2 Y^2 + c_4j+3 Y^3 (j = 0..3) in one product
-    blocks = (_BLOCKS[:, 1:] @ powers.reshape(3, -1)).reshape(4, N, n, n)
+    blocks = small_matmul_t(powers.reshape(3, -1).T, _BLOCKS[:, 1:].T).reshape(4, N, n, n)
     diag = np.arange(n)
     blocks[:, :, diag, diag] += _BLOCKS[:, :1, None]
     E = _TAYLOR[16] * Y4

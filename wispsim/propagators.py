@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .integrate import exponentials
+from .integrate import exponentials, small_matmul
 
 PIECE_NODES = 12
 NODE_COST = PIECE_NODES + 2  # exponentials per piece: its nodes and two checks
@@ -180,8 +180,8 @@ class SmoothPropagators:
             for i, g in enumerate(p):
                 basis = T[:, edges[i] : edges[i + 1]].T
                 if group_last[g] - group_first[g] == S:  # every run: written in place
-                    np.matmul(basis, self.coef[g], out=every[first[i] - lo : last[i] - lo])
+                    small_matmul(basis, self.coef[g], out=every[first[i] - lo : last[i] - lo])
                 else:
                     each[first[i] - lo : last[i] - lo, members[group_first[g] : group_last[g]]] = \
-                        (basis @ self.coef[g]).reshape(len(basis), -1, each.shape[2])
+                        small_matmul(basis, self.coef[g]).reshape(len(basis), -1, each.shape[2])
         return out
