@@ -460,3 +460,17 @@ def test_the_beams_steps_are_the_phase_rule_at_the_shorter_end_of_each_output_ga
         inside = nodes[(nodes >= a) & (nodes <= b)]
         assert len(inside) - 1 == math.ceil((b - a) / cap - 1e-9), (a, cap)
         assert np.allclose(np.diff(inside), (b - a) / (len(inside) - 1), rtol=0, atol=1e-12)
+
+
+def test_the_beams_reference_path_hands_its_method_to_scipy_and_names_a_failure():
+    """An unknown method reaches scipy's refusal; inputs that turn NaN after 5 s make scipy give up in
+    the first segment (0 to the deployment's end, 150 s): the segment and scipy's reason, whole."""
+    sc = _short([DEG, 0.0, 0.1 * DEG]).with_overrides({"chain.modes": 2})
+    prep = beam.Prepared(wispsim.inputs.ScenarioInputs(sc))
+    with pytest.raises(ValueError, match="^`method` must be one of"):
+        beam.reference(prep, method="no such method")
+    clean = prep.system
+    prep.system = lambda t, steady=False: tuple(x * (np.nan if t[0] > 5.0 else 1.0) for x in clean(t, steady))
+    message = "reference integration failed (0..150 s): Required step size is less than spacing between numbers."
+    with pytest.raises(beam.DivergenceError, match="^" + re.escape(message) + "$"):
+        beam.reference(prep)
