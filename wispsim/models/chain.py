@@ -8,7 +8,8 @@ import numpy as np
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
-                         integrate_reference, length_limited, magnus_exponents, output_windows, step_nodes)
+                         integrate_reference, length_limited, magnus_exponents, output_windows, small_matmul,
+                         step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -221,16 +222,19 @@ def outputs(preps: list[Prepared], tb, zeta, t_out, q, qd, method) -> list[Resul
 
 
 def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:
-    """x_k, y_k of P_1..P_n (Eqs. 8-9) at each output, NaN beyond n (q: (..., outputs, nu), the
+    """x_k, y_k of P_1..P_n (Eqs. 8-9) at each output, NaN beyond n (q: (runs, outputs, nu), the
     stages n: (outputs,)): the modal matrices of each run of outputs in one stage times that run's q
-    (a gather of the stage's matrices per output would copy n_max x nu numbers per output)."""
+    (a gather of the stage's matrices per output would copy n_max x nu numbers per output), in
+    products below BLAS's threading threshold (``small_matmul``: a long hold at L = 0.25 m is one
+    product of 1.5M multiply-adds, and the threads it wakes spin on the other core afterwards)."""
     x = np.full(q.shape[:-1] + (tb.n_max,), np.nan)
     y = np.full(q.shape[:-1] + (tb.n_max,), np.nan)
     starts = np.flatnonzero(np.diff(n, prepend=-1))
     for a, b in zip(starts, np.append(starts[1:], len(n))):
         k = n[a]
-        x[..., a:b, :k] = q[..., a:b, :] @ tb.A[k - 1, :k].T
-        y[..., a:b, :k] = q[..., a:b, :] @ tb.B[k - 1, :k].T
+        for run in range(len(q)):
+            small_matmul(q[run, a:b], tb.A[k - 1, :k].T, out=x[run, a:b, :k])
+            small_matmul(q[run, a:b], tb.B[k - 1, :k].T, out=y[run, a:b, :k])
     return x, y
 
 
