@@ -3,8 +3,10 @@
 // ~1.3 s of the page's main thread per redraw and ~7 s at page open; a few hundred segments on a
 // 2D canvas cost about a millisecond anywhere. Drag rotates, the wheel zooms, double-click resets.
 //
-// model.scene: {w, z_lo, z_hi, box_side, box_top, axis_len, b3_len, k}  (metres; lateral × k)
-// model.frame: {x: [...], y: [...], z: [...]}  particles P1..P(n+2), lateral already × k
+// The render script of a ReactiveHTML component (beam3d.py): `canvas`, `data` and `state` are
+// Panel's; the other scripts call state.draw and state.resize.
+// data.scene: {w, z_lo, z_hi, box_side, box_top, axis_len, b3_len, k}  (metres; lateral × k)
+// data.frame: {x: [...], y: [...], z: [...]}  particles P1..P(n+2), lateral already × k
 // Lateral and axial extents are scaled separately (as plotly's manual aspect ratio did) so a
 // 150 m boom with a 1 m deflection still shows its shape: lateral box ±0.6, axial ±1.6 units.
 
@@ -28,15 +30,11 @@ function fmt(v) {
   return a >= 100 || a === 0 ? v.toFixed(0) : a >= 1 ? v.toFixed(1).replace(/\.0$/, "") : v.toPrecision(2);
 }
 
-export function render({ model, el }) {
-  const canvas = document.createElement("canvas");
-  canvas.className = "ws-beam3d-canvas";
-  Object.assign(canvas.style, {width: "100%", height: "100%", display: "block", cursor: "grab",
-                               touchAction: "none", background: "white"});
+function setup(canvas, data, state) {
   const view = {...HOME};
   let size = {w: 0, h: 0};
 
-  const sceneOf = () => model.scene || {};
+  const sceneOf = () => data.scene || {};
   // data (metres) -> normalised scene units
   function normalise(x, y, z, s) {
     const zc = 0.5 * (s.z_lo + s.z_hi), zh = Math.max(0.5 * (s.z_hi - s.z_lo), 1e-9), w = Math.max(s.w, 1e-9);
@@ -50,7 +48,7 @@ export function render({ model, el }) {
   }
 
   function draw() {
-    const s = sceneOf(), f = model.frame || {};
+    const s = sceneOf(), f = data.frame || {};
     const ctx = canvas.getContext("2d");
     const dpr = window.devicePixelRatio || 1;
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
@@ -165,11 +163,11 @@ export function render({ model, el }) {
   }, {passive: false});
   canvas.addEventListener("dblclick", () => { Object.assign(view, HOME); draw(); });
 
-  const observer = new ResizeObserver(resize);
-  observer.observe(canvas);
-  model.on("remove", () => observer.disconnect());
-  model.on("frame", draw);
-  model.on("scene", draw);
-  model.on("after_layout", resize);
-  return canvas;
+  if (state.observer) state.observer.disconnect();  // a re-render: the new canvas replaces the old
+  state.observer = new ResizeObserver(resize);
+  state.observer.observe(canvas);
+  state.draw = draw;
+  state.resize = resize;
 }
+
+setup(canvas, data, state);

@@ -7,6 +7,10 @@ body, axes) is fixed for a whole run so the animation (driven by the Player thro
 the server nothing and survives new results.
 
 Drawn on a 2D canvas, not WebGL: see the note at the top of ``beam3d.js`` for the measurements.
+A ReactiveHTML component, not a JSComponent: the browser compiles a ReactiveHTML script with
+``new Function`` as the view renders, whereas Panel 1.9.4 imports a JSComponent's module through
+es-module-shims, two imports in a row, each waiting behind the rest of the page's build: the 3D
+view was drawn 0.3-0.9 s after the plots (traced in Chromium), the last thing of a page open.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import pathlib
 import numpy as np
 import panel as pn
 import param
-from panel.custom import JSComponent
+from panel.reactive import ReactiveHTML
 from views import shown
 
 
@@ -29,13 +33,18 @@ def _nice(v: float) -> float:
     return float(10 * e)
 
 
-class BeamCanvas(JSComponent):
+class BeamCanvas(ReactiveHTML):
     """The browser half: draws ``frame`` inside ``scene`` (keys documented in beam3d.js)."""
 
     scene = param.Dict(default={})
     frame = param.Dict(default={})
 
-    _esm = pathlib.Path(__file__).with_name("beam3d.js")
+    _template = ('<canvas id="canvas" class="ws-beam3d-canvas" style="width: 100%; height: 100%; display: block; '
+                 'cursor: grab; touch-action: none; background: white"></canvas>')
+    _scripts = {"render": pathlib.Path(__file__).with_name("beam3d.js").read_text(encoding="utf-8"),
+                "scene": "if (state.draw) state.draw()", "frame": "if (state.draw) state.draw()",
+                "after_layout": "if (state.resize) state.resize()",
+                "remove": "state.observer.disconnect()"}
 
 
 def scene_for(r, k: float) -> dict:
