@@ -131,6 +131,14 @@ def fresh_process_first_call(scenario_name: str, cache_dir: str) -> float:
     return float(out.stdout.strip())
 
 
+def fresh_import_cpu_s(processes: int = 5) -> float:
+    """CPU time of ``import wispsim`` in a fresh interpreter, the best of ``processes`` (numpy and
+    scipy.linalg included: every process that simulates pays it once)."""
+    code = "import time; t = time.process_time(); import wispsim; print(time.process_time() - t)"
+    return min(float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+               for _ in range(processes))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the slow reference/naive runs of the fine model")
@@ -158,6 +166,7 @@ def main():
     with tempfile.TemporaryDirectory() as empty:
         report["fig1"]["fresh_process_first_call_s"] = fresh_process_first_call("fig1", empty)
         report["fig1"]["fresh_process_disk_cached_s"] = fresh_process_first_call("fig1", empty)
+    report["import_cpu_s"] = fresh_import_cpu_s()
 
     for L in (1.0, 0.5):
         fine = fig1.with_overrides({"chain.link_length_m": L})
@@ -195,6 +204,7 @@ def main():
           f"max deviation {f['naive_max_deviation']:.1e}")
     print(f"  fresh process, first call     {f['fresh_process_first_call_s']:8.3f} s (tables built)   "
           f"{f['fresh_process_disk_cached_s']:.3f} s (tables from disk cache)")
+    print(f"  import wispsim (fresh, CPU)   {report['import_cpu_s']:8.3f} s")
     for key in ("fig1_L1", "fig1_L0.5"):
         e = report[key]
         extra = (f"   reference {e['reference_s']:.1f} s (x{e['reference_over_fast']:.0f}), max deviation "
@@ -226,6 +236,8 @@ def write_docs(report):
         ("Fig. 1 fast path, tables built (target <= 20 ms)", f"{f['fast_ms']:.1f} ms"),
         ("Fig. 1 first call in a fresh process, tables built (target <= 0.5 s)", f"{f['fresh_process_first_call_s']:.3f} s"),
         ("Fig. 1 first call in a fresh process, tables from the disk cache", f"{f['fresh_process_disk_cached_s']:.3f} s"),
+        ("`import wispsim` in a fresh process (CPU, best of 5; scipy's integrate and interpolate load on first use, "
+         "by the reference paths and spin tables)", f"{report['import_cpu_s']:.3f} s"),
         ("Fig. 1 reference path (DOP853, rtol 1e-10)", f"{f['reference_s']:.2f} s (x{f['reference_over_fast']:.0f} the fast path)"),
         ("Fig. 1 naive path (RK45, default tolerances)", f"{f['naive_s']:.2f} s (x{f['naive_over_fast']:.0f}), "
          f"max deviation {f['naive_max_deviation']:.1e} of peak"),
@@ -248,8 +260,8 @@ def write_docs(report):
               "(exact for frozen coefficients; the step, at most 1 s, follows the inputs' timescale, "
               "1/200 of the length timescale l/|l_dot| and at most 40 rad of phase of the fastest kept mode), "
               "balances each exponent per oscillator, exponentiates only a few steps of each smooth piece "
-              "(interpolating the rest) and the settled steps once per length, and forms the states in blocks of "
-              "32 steps; runs that differ only in the spin share their step grid; a plane that stays at rest (a spin "
+              "(interpolating the rest) and the settled steps once per length, and forms the states in one banded "
+              "triangular solve (the recurrence as forward substitution, BLAS dtbsv); runs that differ only in the spin share their step grid; a plane that stays at rest (a spin "
               "normal to the boom, as in Figs. 1 and 2) is left out (docs/model.md, 'Numerical integration'); "
               "modal tables (banded eigensolver, nu/2 modes per n) are cached in memory and on disk.",
               "", "The dashboard's end-to-end figures (slider move to redrawn page, in a browser) are in "

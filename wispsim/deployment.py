@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import brentq
 
 
 class DeploymentError(ValueError):
@@ -34,13 +33,14 @@ class DeploymentError(ValueError):
 
 # Integer powers of arrays as products: numpy's ``x ** 3`` and ``x ** 4`` call pow() per element
 # (7x the time of the products; the paper profile is evaluated at every step and output).
+# The profile time enters as a fraction of T (u below): T^3 itself underflows for T_max < 1e-103 s.
 def _paper_distance(t, v, T, offset, retract):
     """Distance covered by time t: closed-form integral of Eq. 34 / Eq. 35."""
-    tau0, tau = offset, offset + t
     if retract:
-        u0, u = T - tau0, T - tau
-        return v * (t - ((u0 * u0) ** 2 - (u * u) ** 2) / (4 * T**3))
-    return v * (t - ((tau * tau) ** 2 - (tau0 * tau0) ** 2) / (4 * T**3))
+        u0, u = (T - offset) / T, (T - (offset + t)) / T
+        return v * (t - T * ((u0 * u0) ** 2 - (u * u) ** 2) / 4)
+    u0, u = offset / T, (offset + t) / T
+    return v * (t - T * ((u * u) ** 2 - (u0 * u0) ** 2) / 4)
 
 
 def _paper_speed(t, v, T, offset, retract):
@@ -49,8 +49,8 @@ def _paper_speed(t, v, T, offset, retract):
 
 
 def _paper_accel(t, v, T, offset, retract):
-    tau = offset + t
-    return 3 * v * (T - tau) ** 2 / T**3 if retract else -3 * v * tau**2 / T**3
+    u = ((T - (offset + t)) if retract else (offset + t)) / T
+    return (3 * v / T) * u * u if retract else (-3 * v / T) * u * u
 
 
 @dataclass
@@ -179,6 +179,7 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
     else:
         duration = dep["duration_s"]
         offset = dep["paper_offset_s"]
+        reverse_end = None  # the paper's extrusion: the end of the retraction it is the time reverse of
         if duration is not None and duration > T:
             raise DeploymentError("deployment.duration_s", f"value {duration:g} s is longer than the paper "
                                   f"profile lasts (t_max_s = {T:g} s); raise t_max_s or use the smooth profile")
@@ -187,8 +188,8 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
             if retract:
                 offset = 0.0
             else:
-                d_ret = duration if duration is not None else _solve_end(distance, dep["v_max_m_s"], T, 0.0, True)
-                offset = T - d_ret
+                reverse_end = duration if duration is not None else _solve_end(distance, dep["v_max_m_s"], T, 0.0, True)
+                offset = T - reverse_end
         if offset >= T:
             raise DeploymentError("deployment.paper_offset_s", f"value {offset:g} s must be less than "
                                   f"t_max_s = {T:g} s (the profile speed is zero from T_max on)")
@@ -205,7 +206,9 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
                 raise DeploymentError("deployment.v_max_m_s", f"the paper profile with v_max = {v:g} m/s and "
                                       f"t_max_s = {T:g} s covers only {reach:.4g} m, never reaching the "
                                       f"{distance:.4g} m from {l0:g} m to {lf:g} m; raise v_max_m_s or t_max_s")
-            t_end = _solve_end(distance, v, T, offset, retract)
+            # the reverse ends at rest at tau = T, where the distance is flat: a root found there again
+            # is off by up to 1e-5 s (the distance's round-off spans that long)
+            t_end = reverse_end if reverse_end is not None else _solve_end(distance, v, T, offset, retract)
         base["offset"] = offset
         p = DeploymentPlan(t_end=t_end, v=v, **base)
     if L is not None:
@@ -224,8 +227,19 @@ def _fit_v(distance, duration, T, offset, retract):
 def _solve_end(distance, v, T, offset, retract):
     if _paper_distance(T - offset, v, T, offset, retract) <= distance:  # reached only at T_max (rounding)
         return T - offset
-    return brentq(lambda t: _paper_distance(t, v, T, offset, retract) - distance, 0.0, T - offset,
-                  xtol=1e-12, rtol=1e-14)
+    return float(_times_at(lambda t: _paper_distance(t, v, T, offset, retract), np.array([distance]), T - offset)[0])
+
+
+def _times_at(covered, distances: np.ndarray, t_last: float) -> np.ndarray:
+    """Times in [0, t_last] at which the monotone distance ``covered(t)`` reaches each of ``distances``:
+    a vectorised bisection, 56 halvings (below double precision of t_last)."""
+    lo, hi = np.zeros_like(distances), np.full_like(distances, t_last)
+    for _ in range(56):
+        mid = 0.5 * (lo + hi)
+        below = covered(mid) < distances
+        np.copyto(lo, mid, where=below)
+        np.copyto(hi, mid, where=~below)
+    return 0.5 * (lo + hi)
 
 
 def _switch_times(p: DeploymentPlan, eps: float) -> np.ndarray:
@@ -241,10 +255,4 @@ def _switch_times(p: DeploymentPlan, eps: float) -> np.ndarray:
     distances = distances[(distances > eps) & (distances < abs(lf - l0) - eps)]
     if distances.size == 0:
         return np.zeros(0)
-    lo, hi = np.zeros_like(distances), np.full_like(distances, p.t_end)
-    for _ in range(56):  # vectorised bisection (56 halvings: below double precision) on the monotone distance(t)
-        mid = 0.5 * (lo + hi)  # in [0, t_end]: no clipping needed
-        below = p._distance(mid) < distances
-        np.copyto(lo, mid, where=below)
-        np.copyto(hi, mid, where=~below)
-    return 0.5 * (lo + hi)
+    return _times_at(p._distance, distances, p.t_end)  # bisection points stay in [0, t_end]: no clipping

@@ -20,7 +20,6 @@ import math
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
-from scipy.integrate import solve_ivp
 from scipy.linalg.blas import dtbsv
 
 from .equations import system_matrices
@@ -302,6 +301,8 @@ def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=
     Returns states at t_out (after a switch at a coinciding time, as the fast path does: the next
     stage's segment starts there, from the re-projected state, and writes that output last).
     """
+    from scipy.integrate import solve_ivp  # on first use, as in ``wispsim.motion``: only the reference path needs it
+
     nu = tb.nu
     out = np.full((len(t_out), 2 * nu + 1), np.nan)
     y = s0[: 2 * nu].copy()

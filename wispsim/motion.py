@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from .shared import SharedStore
 
@@ -76,8 +75,12 @@ class SpinHistory:
 _PCHIP = SharedStore(64)  # interpolants by table
 
 
-def _pchip(t_bytes: bytes, w_bytes: bytes) -> PchipInterpolator:
+def _pchip(t_bytes: bytes, w_bytes: bytes):
     def make():
+        # imported on first use: scipy.interpolate loads scipy.optimize, which doubled the time of
+        # ``import wispsim`` (docs/performance.md); only spin tables need it
+        from scipy.interpolate import PchipInterpolator
+
         t = np.frombuffer(t_bytes)
         return PchipInterpolator(t, np.frombuffer(w_bytes).reshape(t.size, 3), axis=0)
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
@@ -232,6 +231,8 @@ def step_exponents(preps: list[Prepared], grid: StepGrid):
 
 def reference(prep: Prepared, rtol=1e-10, atol=1e-13, method="DOP853") -> Result:
     """Eq. B5 by scipy's DOP853 at rtol 1e-10 between input breakpoints (the check of the fast path)."""
+    from scipy.integrate import solve_ivp  # on first use, as in ``wispsim.motion``
+
     nu, t_out = prep.nu, prep.t_out
 
     def rhs(t, x):

@@ -90,7 +90,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import eigh
 from scipy.linalg.lapack import dptsv
 
@@ -792,6 +791,8 @@ class Model:
         return y
 
     def _scipy_segment(self, a, b, n, y, t_out, inner, states):
+        from scipy.integrate import solve_ivp  # on first use, as in ``wispsim.motion``
+
         st = self.stage(n)
         kw = {"jac": st.linear_jacobian()} if self.method in ("Radau", "BDF") else {}
         ev = t_out[inner]
