@@ -474,3 +474,49 @@ def test_the_beams_reference_path_hands_its_method_to_scipy_and_names_a_failure(
     message = "reference integration failed (0..150 s): Required step size is less than spacing between numbers."
     with pytest.raises(beam.DivergenceError, match="^" + re.escape(message) + "$"):
         beam.reference(prep)
+
+
+def test_the_beams_steady_spin_start_is_the_equilibrium_under_the_spin_at_t0(monkeypatch):
+    """Under a spin table that changes in all three components from t = 0 on (omega_dot(0) != 0), the
+    beam starts where the truth's generalized forces vanish for the deflection held still under
+    omega(0) held steady (tests/truths/beam_inertia_moment.py); a beam with no unique equilibrium
+    (its K made singular: no valid input makes it exactly so) is refused with the reason and the way
+    out."""
+    from truths import beam_inertia_moment as truth
+
+    EI, EJ, rho, r, ell, modes = 4.4e4, 6.0e4, 0.3644, 1.0, 40.0, 4
+    w0, wd = np.array([0.02, -0.01, 0.015]), np.array([0.002, 0.001, -0.003])
+    t = [0.0, 10.0, 20.0]
+    sc = wispsim.Scenario.from_dict({
+        "model": "continuum", "initial_state": "steady_spin",
+        "boom": {"EI_Nm2": EI, "EJ_Nm2": EJ, "mass_per_length_kg_m": rho},
+        "chain": {"modes": modes, "exit_offset_m": r},
+        "spin": {"kind": "table", "table_t_s": t, "table_omega_rad_s": [[float(v) for v in w0 + ti * wd] for ti in t]},
+        "deployment": {"operation": "fixed", "initial_length_m": ell, "hold_s": 20.0}})
+    prep = beam.Prepared(wispsim.inputs.ScenarioInputs(sc))
+    q = prep.initial_state()[:modes]
+    beta = truth.cantilever_betas(modes // 2)
+
+    def forces(q):
+        held = [lambda tau, a=q[plane::2]: a for plane in (0, 1)]
+        F = truth.generalized_forces(beta, *held, lambda tau: ell, lambda tau: w0, lambda tau: np.zeros(3), r, rho,
+                                     EI, EJ, (np.zeros(modes // 2),) * 2, 0.0)
+        return np.concatenate(F)
+
+    # the load at rest and the part linear in the deflection (odd in it: the truth's second-order
+    # terms, 4e-7 of the load here, cancel)
+    load = forces(np.zeros(modes))
+    residual = load + 0.5 * (forces(q) - forces(-q))
+    assert np.abs(load).max() > 0 and np.abs(q).max() > 0
+    # measured 4.1e-11 of the load; the spin's rate at t = 0 taken in (not held) moves it 6.6
+    assert np.abs(residual).max() < 1.5e-10 * np.abs(load).max(), np.abs(residual).max() / np.abs(load).max()
+    clean = beam.system
+
+    def singular(*args):
+        K, D, f = clean(*args)
+        return 0 * K, D, f
+
+    monkeypatch.setattr(beam, "system", singular)
+    with pytest.raises(beam.SimulationError, match=r"^no steady-spin equilibrium at t = 0 \(the spun beam is singular\); "
+                                                   r"use initial_state = rest_undeformed$"):
+        prep.initial_state()

@@ -49,6 +49,16 @@ def test_any_spin_about_the_boom_or_two_normal_components_moves_both_planes():
                                             "rise_time_s": 30.0})).moving_planes() == (True, False)
 
 
+
+def test_a_table_the_spin_does_not_use_moves_no_plane():
+    """A constant spin or a spin-up may carry table fields it does not use (the validator keeps them,
+    e.g. from an edit that switched kinds): only the spin that is used decides which planes move."""
+    table = {"table_t_s": [0.0, 10.0], "table_omega_rad_s": [[0.0, 0.0, 0.1], [0.0, 0.1, 0.0]]}
+    for spin in ({"kind": "constant", "omega_rad_s": [DEG, 0.0, 0.0]},
+                 {"kind": "spinup", "omega_rad_s": [DEG, 0.0, 0.0], "rise_time_s": 30.0}):
+        inputs = ScenarioInputs(_short("linear", {**spin, **table}))
+        assert inputs.spin.table_omega.size == 6 and inputs.moving_planes() == (False, True)
+
 @pytest.mark.parametrize("model", ["linear", "continuum"])
 def test_without_spin_no_plane_moves_and_the_boom_stays_straight(model):
     sc = _short(model, {"kind": "constant", "omega_rad_s": [0.0, 0.0, 0.0]})

@@ -92,6 +92,24 @@ def test_pieces_start_where_the_steps_stop_being_one_smooth_function():
     assert 9 <= late[0] - 800 + 1 <= 11 and np.all(np.abs(np.diff(late) - 10) <= 1) and 1000 - late[-1] <= 11
 
 
+@pytest.mark.parametrize("unit", [2.0**-20, 2.0**10])
+def test_pieces_are_the_same_in_any_unit_of_time(unit):
+    """The cuts compare step lengths and start times relative to the step length: a grid of
+    microsecond or kilosecond steps is cut where the same grid in seconds is (a power of two: every
+    scaled value is exact)."""
+    from wispsim.propagators import PIECE_TIMESCALES, smooth_pieces
+
+    h = np.ones(600)
+    h[200:230] = 0.5
+    t0 = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    t0[400:] += 3.0
+    cut = np.zeros(600, bool)
+    timescale = np.full(600, 40.0 / PIECE_TIMESCALES)
+    seconds = smooth_pieces(t0, h, cut, timescale)
+    assert {200, 230, 400} <= set(seconds.tolist())
+    assert np.array_equal(smooth_pieces(unit * t0, unit * h, cut, unit * timescale), seconds)
+
+
 def test_a_smooth_piece_costs_its_nodes_and_two_checks():
     from wispsim.propagators import PIECE_NODES
 
@@ -176,3 +194,55 @@ def test_the_fast_paths_interpolate_most_steps(preset, model, monkeypatch):
     result = (beam if model == "continuum" else chain).simulate(ScenarioInputs(sc))
     # measured: 395 of 1991 steps (Fig. 1, beam), 141 of 600 (Fig. 4, chain)
     assert 0 < sum(counted) < 0.3 * (len(result.t) - 1)
+
+
+@pytest.mark.parametrize("members, n, one_piece", [(2, 600, False), (3, 600, False), (2, 100, True)])
+def test_runs_that_keep_every_piece_share_each_pieces_product(members, n, one_piece):
+    """Runs of one step grid whose pieces all pass their checks (here the same oscillator) are
+    evaluated piece by piece for all of them at once: the groups are a run's own pieces (one when
+    the run is one piece), each with every run, and each run's propagators are those it gets alone."""
+    exponents, _ = _oscillator(lambda t: 1.0 + 0.5 * np.cos(t / 200), lambda t: 0.2 + 0 * t)
+    t0, h, cut, timescale = np.arange(n, dtype=float), np.ones(n), np.zeros(n, bool), np.full(n, 1e4)
+    alone = SmoothPropagators(exponents, t0, h, cut, timescale)
+    together = SmoothPropagators(exponents, t0, h, cut, timescale, members=members)
+    pieces = sorted(zip(alone.starts.tolist(), alone.ends.tolist()))
+    assert (len(pieces) == 1) == one_piece
+    assert sorted(zip(together.starts.tolist(), together.ends.tolist())) == pieces
+    m, first, last = together.piece_members
+    assert np.all(last - first == members)
+    assert all(sorted(m[i:j]) == list(range(members)) for i, j in zip(first, last))
+    own = alone(0, n)[:, 0]
+    E = together(0, n)
+    assert E.shape == (n, members, 3, 3)
+    for k in range(members):
+        assert np.abs(E[:, k] - own).max() <= 1e-15 * np.abs(own).max()
+
+
+def test_runs_that_halve_other_pieces_get_their_own_propagators_in_any_window():
+    """A batch whose runs fail their checks at other places (a kink at another time in each, one run
+    smooth) keeps other pieces per run: each run's propagators are still those it gets alone, and a
+    window's are those of the whole call."""
+    kinks = [None, 100.2, 30.2]
+
+    def exponents(position, member):
+        t = np.asarray(position, float) + 0.5
+        kink = np.array([0.0 if k is None else 0.002 for k in kinks])[member]
+        at = np.array([0.0 if k is None else k for k in kinks])[member]
+        X = np.zeros((len(t), 3, 3))
+        X[:, 0, 1] = 1.0
+        X[:, 1, 0] = -(1.0 + 0.5 * np.cos(t / 200) + kink * np.abs(t - at)) ** 2
+        X[:, 1, 2] = 0.2
+        return X
+
+    n = 600
+    t0, h, cut, timescale = np.arange(n, dtype=float), np.ones(n), np.zeros(n, bool), np.full(n, 1e4)
+    together = SmoothPropagators(exponents, t0, h, cut, timescale, members=len(kinks))
+    m, first, last = together.piece_members
+    assert np.any(last - first < len(kinks))  # some pieces are kept by some runs only
+    whole = together(0, n)
+    for k in range(len(kinks)):
+        alone = SmoothPropagators(lambda p, _, k=k: exponents(p, np.full(len(p), k)), t0, h, cut, timescale)(0, n)[:, 0]
+        assert np.abs(whole[:, k] - alone).max() <= 1e-15 * np.abs(alone).max()
+    cuts = [0, 37, 250, 251, 480, n]
+    windows = np.concatenate([together(a, b) for a, b in zip(cuts[:-1], cuts[1:])])
+    assert np.abs(windows - whole).max() <= 1e-15 * np.abs(whole).max()
