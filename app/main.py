@@ -21,6 +21,7 @@ import urllib.parse
 import panel as pn
 import panel.io.resources as panel_resources
 import param
+from bokeh.document import without_document_lock
 
 HERE = pathlib.Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # sibling modules (also when main.py is imported by a test)
@@ -360,7 +361,7 @@ def _own_scroll(tab):
 # in parts, each made in a worker thread while the loop answers the others (offloop.py).
 
 
-def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
+def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0, first_holds_document=False):
     """Run ``steps``, one per session callback (each made off the loop: offloop.py), right after the session's first part,
     while the browser loads the page's scripts (it pulls the document with whatever is built by
     then, and drops the patches sent before, which that document includes; the parts built after
@@ -386,13 +387,17 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
     later = {"on": False, "deferred": None, "building": False}
 
     def schedule():
-        if later["on"]:  # outside the session's callbacks: builder_then_document takes the document
+        if later["on"]:
             asyncio.get_running_loop().call_later(BELOW_THE_FOLD_GAP_MS / 1000, _task, next_step)
-        else:
-            doc.add_next_tick_callback(locked_step)
+        else:  # the page's own steps: as soon as the builder is free, before parts below the fold
+            _task(next_step)
 
-    async def locked_step():  # a session callback: it holds the session's document
+    async def first_step():  # a session callback: it holds the session's document
         await next_step(locked=True)
+
+    @without_document_lock
+    async def first_step_unlocked():
+        await next_step()
 
     async def next_step(locked=False):
         if later["on"]:
@@ -409,7 +414,7 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
         later["building"] = True
         try:
             step = pending.pop(0)
-            await (off_loop(doc, step) if locked else builder_then_document(doc, step))
+            await (off_loop(doc, step) if locked else builder_then_document(doc, step, urgent=not later["on"]))
         finally:
             later.update(building=False, deferred=None)
         if pending:
@@ -422,7 +427,9 @@ def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0):
         if idle and pending:
             schedule()
 
-    doc.add_next_tick_callback(locked_step)
+    # the session exists from then on; the page's first part holds its document from then on, so
+    # that the browser's pull waits for it; later parts take the builder first (builder_then_document)
+    doc.add_next_tick_callback(first_step if first_holds_document else first_step_unlocked)
     if below_the_fold:
         pn.state.onload(drawn)
 
@@ -453,7 +460,7 @@ def _build_on_first_view(tabs: pn.Tabs, builders: dict):
         if doc is None or doc.session_context is None:
             fill()
         else:  # a large part: built off the loop like the page's parts below the fold
-            _task(functools.partial(builder_then_document, doc, fill))
+            _task(functools.partial(builder_then_document, doc, fill, urgent=True))
 
     tabs.param.watch(on_active, "active")
 
@@ -490,7 +497,7 @@ def create_app():
         main=[main],
         header=[_signed_in(pn.state.user)] if pn.state.user else [],
     )
-    _in_turns([lambda: _contents(template, sidebar, main)])
+    _in_turns([lambda: _contents(template, sidebar, main)], first_holds_document=True)
     return template
 
 
