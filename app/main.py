@@ -362,17 +362,19 @@ def _own_scroll(tab):
 
 
 def _in_turns(steps, below_the_fold=(), own_runs=lambda: 0, first_holds_document=False):
-    """Run ``steps``, one per session callback (each made off the loop: offloop.py), right after the session's first part,
-    while the browser loads the page's scripts (it pulls the document with whatever is built by
-    then, and drops the patches sent before, which that document includes; the parts built after
-    the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser has
-    drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart and each after the runs of the
+    """Run ``steps``, one at a time (each made off the loop: offloop.py), right after the session's
+    first part, while the browser loads the page's scripts (it pulls the document with whatever is
+    built by then, and drops the patches sent before, which that document includes; the parts built
+    after the pull reach it as patches, panel_patches.py), and ``below_the_fold`` once the browser
+    has drawn the page (Panel's onload), BELOW_THE_FOLD_GAP_MS apart and each after the runs of the
     server's sessions under way (waiting BELOW_THE_FOLD_MAX_WAIT_S at most) and after the session's
     own (``own_runs()`` of them, OWN_RUN_MAX_WAIT_S at most; they would wait for the part), so that
-    updates go first: the browser pulls and draws a smaller page first. Those parts are not session
-    callbacks: each takes a free builder thread and then its session's document
-    (``builder_then_document``), so that the session's messages do not wait behind other pages'
-    parts queued for the threads. All at once
+    updates go first: the browser pulls and draws a smaller page first. With
+    ``first_holds_document``, the first step is a session callback, which holds the session's
+    document from the start (the browser's pull waits for it); every other step takes the builder
+    thread and then its session's document (``builder_then_document``; ``steps`` ahead of any
+    part below the fold), so that the session's messages do not wait behind other pages' parts
+    queued for the thread. All at once
     where there is no server session (a test building the app). With every part after onload, a
     page opened ~1.5x slower (measured as in benchmarks/bench_dashboard.py); with the parts
     before the runs, 20 sessions changing ω₁ at once while the last pages were still building

@@ -622,9 +622,12 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "|---|---|---|---|---|---|---|---|---|---|", *rows, "", *_summary_lines(reports),
         "- The p95 is set by each session's first update: every session changes ω₁ at the same moment, right "
         "after the last pages opened, while those pages' parts below the fold are still being built (the "
-        "columns apart). Each part of a page is made in one of two worker threads (app/offloop.py) while the "
-        "event loop answers the other sessions; a session's runs wait for its part under way, and its parts "
-        "below the fold wait for its runs (5 s at most) and for the other sessions' (1 s at most).",
+        "columns apart). Each part of a page is made in the server's one builder thread (app/offloop.py) "
+        "while the event loop answers the other sessions, the parts of a page being opened ahead of the "
+        "parts below the fold; a session's runs wait for its part under way, and its parts below the fold "
+        "wait for its runs (5 s at most) and for the other sessions' (1 s at most). With two builder threads "
+        "and no order between the parts, the last pages opened waited for their plots behind the other "
+        "pages' parts, and their first updates took up to 4-7 s (alternating runs, load 5-6).",
         "- The runs solve in worker processes of each server process (app/solver_pool.py; "
         "`WISPSIM_SOLVER_PROCS`, default 2, at most the cores): in threads of the server, the solver (~15 ms "
         "of CPU for a Fig. 1 run with the continuous beam's peaks beside it) held the interpreter lock about "
