@@ -1,6 +1,7 @@
 """The fast path's kernels against scipy: the matrix exponential of Magnus exponents (balanced per
 oscillator and sorted by scaling power inside), the propagation of the states against the plain product."""
 
+import math
 import re
 import warnings
 
@@ -179,3 +180,18 @@ def test_balancing_is_the_power_of_two_nearest_each_oscillators_frequency_and_1_
         warnings.simplefilter("error")
         c = balancing(X)
     assert np.array_equal(c, [[4.0, 0.25, 32.0, 1.0, 1.0]])
+
+
+@pytest.mark.parametrize("theta", [1.0, 2.0])
+def test_the_exponential_is_the_whole_taylor_polynomial_at_the_scaling_edge(theta):
+    """Rotation generators (exp in closed form: cos, sin) of inf-norm exactly 1 (no squaring: the
+    degree-16 polynomial alone) and 2 (one squaring): within 1e-14, the truncation 1/17! ~ 2.8e-15
+    being the error (measured 2.8e-15 and 4.9e-15). Without its last term, Y^16 / 16!, the
+    polynomial is 4.8e-14 off."""
+    X = np.zeros((1, 5, 5))
+    want = np.eye(5)
+    for (i, j), w in (((0, 1), theta), ((2, 3), theta / 2)):
+        X[0, i, j], X[0, j, i] = w, -w
+        want[i, i] = want[j, j] = math.cos(w)
+        want[i, j], want[j, i] = math.sin(w), -math.sin(w)
+    assert np.abs(expm_batch(X)[0] - want).max() < 1e-14
