@@ -130,6 +130,12 @@ def test_spinning_frequencies_are_asked_for_at_lengths_up_to_2000_m():
     sc = wispsim.Scenario.from_dict({"model": "continuum", "deployment": {"operation": "fixed",
                                                                           "initial_length_m": 50.0}})
     assert spinning_frequencies(sc, 2000.0)["spinning"].size == 4
+    # below 1 m too: the cantilever's beta_k^2 sqrt(EI / (rho l^4)) of both planes (textbook roots)
+    beta = _textbook_modes(2, np.zeros(1))[0]
+    EI, EJ, rho = 4.4e4, 6.0e4, 0.3644
+    short = sc.with_overrides({"boom.EI_Nm2": EI, "boom.EJ_Nm2": EJ, "boom.mass_per_length_kg_m": rho})
+    closed = np.sort(np.concatenate([beta**2 * math.sqrt(k / (rho * 0.5**4)) for k in (EI, EJ)]))
+    np.testing.assert_allclose(spinning_frequencies(short, 0.5)["nonrotating"], closed, rtol=3e-15)  # 7.8e-16
     for length in (0.0, -1.0, 2000.5, math.nan, math.inf):
         with pytest.raises(ValueError, match="^" + re.escape(f"--length: value {length!r} m is out of range "
                                                              "(allowed 0 m < length <= 2000 m)") + "$"):
@@ -187,6 +193,7 @@ def test_spin_normal_to_the_boom_gives_no_x1_and_omega3_does():
     # the reference path integrates all nu coordinates (no plane is left out), so x1 = 0 is the equations'
     two = {"chain.modes": 2}  # one mode per plane keeps the reference integration short
     normal = wispsim.simulate(_short([DEG, 0.0, 0.0]).with_overrides(two), method="reference")
+    assert normal.model == "continuum" and normal.method == "reference"
     assert np.all(normal.tip_x == 0.0) and np.abs(normal.tip_y).max() > 1e-3
     tilted = wispsim.simulate(_short([DEG, 0.0, 0.1 * DEG]).with_overrides(two), method="reference")
     assert np.abs(tilted.tip_x).max() > 1e-4
@@ -278,6 +285,8 @@ def test_link_length_is_not_a_constraint_for_the_beam():
                                      "deployment": {"initial_length_m": 15.0, "final_length_m": 20.0, "hold_s": 1.0,
                                                     "duration_s": 10.0, "profile": "smooth"}})
     assert sc.chain["modes"] == 12
+    assert beam.unused_fields(sc) == ["chain.link_length_m = 100 m is not used by the continuous beam "
+                                      "(no links: docs/model.md, 'The continuous beam')"]
     with pytest.raises(wispsim.ScenarioError) as exc:
         wispsim.Scenario.from_dict({"chain": {"link_length_m": 100.0}})
     assert exc.value.field == "chain.link_length_m"
@@ -463,12 +472,15 @@ def test_the_beams_steps_are_the_phase_rule_at_the_shorter_end_of_each_output_ga
 
 
 def test_the_beams_reference_path_hands_its_method_to_scipy_and_names_a_failure():
-    """An unknown method reaches scipy's refusal; inputs that turn NaN after 5 s make scipy give up in
-    the first segment (0 to the deployment's end, 150 s): the segment and scipy's reason, whole."""
+    """An unknown method reaches scipy's refusal, and the beam's own refusal names the two it has
+    (whole message); inputs that turn NaN after 5 s make scipy give up in the first segment (0 to
+    the deployment's end, 150 s): the segment and scipy's reason, whole."""
     sc = _short([DEG, 0.0, 0.1 * DEG]).with_overrides({"chain.modes": 2})
     prep = beam.Prepared(wispsim.inputs.ScenarioInputs(sc))
     with pytest.raises(ValueError, match="^`method` must be one of"):
         beam.reference(prep, method="no such method")
+    with pytest.raises(ValueError, match=r"^method must be 'fast' or 'reference', not 'magnus'$"):
+        beam.simulate(prep.base, method="magnus")
     clean = prep.system
     prep.system = lambda t, steady=False: tuple(x * (np.nan if t[0] > 5.0 else 1.0) for x in clean(t, steady))
     message = "reference integration failed (0..150 s): Required step size is less than spacing between numbers."
