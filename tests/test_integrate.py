@@ -182,6 +182,29 @@ def test_balancing_is_the_power_of_two_nearest_each_oscillators_frequency_and_1_
     assert np.array_equal(c, [[4.0, 0.25, 32.0, 1.0, 1.0]])
 
 
+def test_the_exponentials_balance_each_oscillators_pair_before_exponentiating(monkeypatch):
+    """Oscillators w = 3 and 40 rad/s stepped by h = 0.1 s (entries h and -w^2 h, a forcing column):
+    the exponent handed to the matrix exponential has each pair's entries within sqrt(2) of w h
+    (balanced by the power of two nearest w, on the q' coordinates), and its exponential is
+    scipy's."""
+    import wispsim.integrate as integrate
+
+    w, h = np.array([3.0, 40.0]), 0.1
+    X = np.zeros((1, 5, 5))
+    X[0, [0, 1], [2, 3]] = h
+    X[0, [2, 3], [0, 1]] = -w**2 * h
+    X[0, [2, 3], 4] = [0.02, -0.05]
+    handed = []
+    clean = integrate.expm_batch
+    monkeypatch.setattr(integrate, "expm_batch", lambda Y: handed.append(Y.copy()) or clean(Y))
+    got = exponentials(X.copy())
+    (Y,) = handed
+    for k in range(2):
+        for entry in (Y[0, k, 2 + k], -Y[0, 2 + k, k]):
+            assert w[k] * h / math.sqrt(2) <= entry <= math.sqrt(2) * w[k] * h, (k, entry)
+    assert np.abs(got[0] - expm(X[0])).max() < 1e-13 * np.abs(expm(X[0])).max()  # 4.8e-14
+
+
 @pytest.mark.parametrize("theta", [1.0, 2.0])
 def test_the_exponential_is_the_whole_taylor_polynomial_at_the_scaling_edge(theta):
     """Rotation generators (exp in closed form: cos, sin) of inf-norm exactly 1 (no squaring: the
