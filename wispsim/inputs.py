@@ -77,9 +77,9 @@ class ScenarioInputs:
         rows = np.vstack([spin.omega_final[None, :], spin.table_omega.reshape(-1, 3)]) \
             if spin.kind == "table" else spin.omega_final[None, :]
         zero = np.all(rows == 0.0, axis=0)
-        if not zero[2] or not (zero[0] or zero[1]):
+        if not zero[2]:
             return True, True
-        return bool(not zero[1]), bool(not zero[0])
+        return bool(not zero[1]), bool(not zero[0])  # both when omega_1 and omega_2 both act
 
     def moving_coordinates(self, nu: int) -> np.ndarray:
         """Indices of the modal coordinates that can move, in the models' ordering x1, y1, x2, y2, ..."""
