@@ -532,3 +532,58 @@ def test_the_beams_steady_spin_start_is_the_equilibrium_under_the_spin_at_t0(mon
     with pytest.raises(beam.SimulationError, match=r"^no steady-spin equilibrium at t = 0 \(the spun beam is singular\); "
                                                    r"use initial_state = rest_undeformed$"):
         prep.initial_state()
+
+
+# --- the fast path's parts, each against its own definition ----------------------------------
+def test_the_beams_interpolated_step_propagators_are_each_steps_own():
+    """Along its smooth pieces the beam's fast path interpolates the step propagators from steps
+    that start between two of the run's steps: with 0.5 s and shorter steps, a spin about two axes
+    and a smooth extrusion, each distinct step's propagator is its own Magnus-4 exponential of
+    Eq. B5 at the step's Gauss points (times from the step grid, not from the interpolation's
+    fractional positions), and the pieces are interpolated: nodes at wrong times fail every
+    piece's check, and each step is then exponentiated alone (exact, and several times slower)."""
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.integrate import GAUSS, exponentials, magnus_exponents
+    from wispsim.propagators import SmoothPropagators
+
+    sc = wispsim.Scenario.from_dict({
+        "model": "continuum", "chain": {"modes": 4},
+        "spin": {"kind": "spinup", "omega_rad_s": [0.02, 0.01, 0.0], "rise_time_s": 200.0},
+        "deployment": {"operation": "extrude", "initial_length_m": 15.0, "final_length_m": 30.0, "profile": "smooth",
+                       "duration_s": 300.0, "hold_s": 0.0},
+        "output": {"dt_s": 0.5}})
+    prep = beam.Prepared(ScenarioInputs(sc))
+    grid = prep.steps()
+    propagators = SmoothPropagators(beam.step_exponents([prep], grid), grid.t0, grid.h, pieces=grid.pieces)
+    assert len(propagators.starts) > 5 and len(np.unique(grid.h)) > 1  # interpolated, steps of several lengths
+    gauss = np.concatenate([grid.t0 + GAUSS[0] * grid.h, grid.t0 + GAUSS[1] * grid.h])
+    A = prep.augmented(prep.scalars(prep.time_functions(gauss)))
+    own = exponentials(magnus_exponents(A[: len(grid.h)], A[len(grid.h) :], grid.h))
+    off = np.abs(propagators(0, len(grid.h))[:, 0] - own) / np.abs(own).max(axis=0).clip(1e-300)
+    # measured 5.9e-12 of each entry's largest size (the pieces' checks allow 1e-11)
+    assert off.max() < 2e-11, off.max()
+
+
+def test_the_beams_slope_is_the_same_under_the_mirrored_spin():
+    """Spin about b1 only: omega_1 -> -omega_1 flips the y-plane's forcing (Eq. B5's f_y ~ omega_1)
+    and keeps its stiffness (~ omega_1^2), so the deflection changes sign and the slope's size
+    (the validity measure) does not: at every output, the fast path's largest slope of the run
+    deflected to -y equals the one deflected to +y."""
+    up = wispsim.simulate(beam_of("fig1"))
+    down = wispsim.simulate(beam_of("fig1", **{"spin.omega_rad_s": [-DEG, 0.0, 0.0]}))
+    assert up.tip_y.max() > 0.5 and down.tip_y.min() < -0.5
+    np.testing.assert_allclose(down.tip_y, -up.tip_y, rtol=0, atol=1e-12 * np.abs(up.tip_y).max())
+    np.testing.assert_allclose(down.link_rotation, up.link_rotation, rtol=1e-12, atol=1e-15)
+    assert down.summary["peak_link_rotation_rad"] == pytest.approx(up.summary["peak_link_rotation_rad"], rel=1e-12)
+
+
+def test_a_beam_result_says_what_it_is():
+    """The fast path's Result names its model and method, has no links (link length 0, the shape's
+    SHAPE_SAMPLES points spaced l / n) and no stage switches; the reference path's says so too."""
+    sc = beam_of("fig1", **{"deployment.hold_s": 10.0})
+    for method in ("fast", "reference"):
+        r = wispsim.simulate(sc, method=method) if method == "reference" else wispsim.simulate(sc)
+        assert (r.model, r.method) == ("continuum", method)
+        assert r.link_length == 0.0 and r.switch_times.shape == (0,)
+        assert np.all(r.n_links == beam.SHAPE_SAMPLES)
+        np.testing.assert_allclose(r.sample_spacing, r.length / beam.SHAPE_SAMPLES, rtol=1e-15)
