@@ -636,7 +636,7 @@ def capacity_section(reports: list[dict], command: str) -> str:
         "- Measured alternating with the code before the solver processes (`--procs 1`, the same machine and "
         "hour): " + BEFORE_AFTER + ".",
         "- One process runs every session's Python (building pages, validating, serialising updates) on one "
-        "event loop and the page builders' threads, which share its interpreter lock: it uses at most about "
+        "event loop and the page builder's thread, which share its interpreter lock: it uses at most about "
         "one core. `WISPSIM_PROCS=N` (docker/serve.sh: `panel serve --num-procs N`) starts N processes on the "
         "same port; the kernel hands each new connection to one of them and a session lives in the process "
         "its websocket reached. Use at most one per core.",
