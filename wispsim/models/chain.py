@@ -232,9 +232,11 @@ def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:
     starts = np.flatnonzero(np.diff(n, prepend=-1))
     for a, b in zip(starts, np.append(starts[1:], len(n))):
         k = n[a]
-        for run in range(len(q)):
-            small_matmul(q[run, a:b], tb.A[k - 1, :k].T, out=x[run, a:b, :k])
-            small_matmul(q[run, a:b], tb.B[k - 1, :k].T, out=y[run, a:b, :k])
+        for plane, modes in ((x, tb.A[k - 1, :k].T), (y, tb.B[k - 1, :k].T)):
+            if len(q) == 1:  # written in place
+                small_matmul(q[0, a:b], modes, out=plane[0, a:b, :k])
+            else:  # every run's outputs of the stage, one product
+                plane[:, a:b, :k] = small_matmul(q[:, a:b].reshape(-1, q.shape[-1]), modes).reshape(len(q), b - a, k)
     return x, y
 
 
