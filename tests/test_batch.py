@@ -48,6 +48,13 @@ def test_a_batch_gives_each_scenario_its_own_run(model, initial_state):
         assert all("discretization_error" in b.summary for b in batched)
 
 
+def test_a_batch_of_two_chain_runs_gives_each_its_own_run():
+    """The smallest batch: the chain's particle deflections take a single run's rows in place and a
+    batch's rows in one product, so two runs are the first case of the second."""
+    scenarios = _scenarios("linear")[:2]
+    for b, sc in zip(wispsim.simulate_batch(scenarios), scenarios):
+        _assert_same(b, wispsim.simulate(sc), 3e-13)
+
 def test_a_batch_runs_together_only_what_shares_a_step_grid():
     from wispsim.inputs import ScenarioInputs
     from wispsim.models import beam

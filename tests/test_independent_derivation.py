@@ -268,6 +268,23 @@ def test_paper_end_time_is_the_profiles_root_with_any_offset(name):
     assert p.offset == pytest.approx(offset, rel=1e-12)
 
 
+@pytest.mark.parametrize("share", [1 + 1e-13, 1 - 1e-9])
+def test_a_deployment_that_needs_the_whole_profile_ends_at_its_end(share):
+    """v_max given and 300 s into the profile, an extrusion of what the profile covers up to T_max
+    (Eq. 34 integrated here): a hair more ends exactly at T_max - offset, where the speed reaches
+    zero (the profile covers no more); 1e-9 less ends 0.029 s before it, the profile's root."""
+    T, v, offset, l0 = 1500.0, 0.133, 300.0, 15.0
+    dist = covered_paper("extrude", T - offset, v, T, offset) * share
+    dep = {"operation": "extrude", "initial_length_m": l0, "final_length_m": l0 + dist, "profile": "paper",
+           "t_max_s": T, "v_max_m_s": v, "paper_offset_s": offset}
+    p = plan(Scenario.from_dict({"deployment": dep}).deployment)
+    if share > 1:
+        assert p.t_end == T - offset
+    else:
+        want = brentq(lambda t: covered_paper("extrude", t, v, T, offset) - dist, 0.0, T - offset, xtol=1e-14)
+        assert abs(p.t_end - want) < 1e-10 and p.t_end < T - offset  # measured 2.3e-11 s
+
+
 def test_output_grid_is_every_dt_and_ends_at_the_end_time():
     """0, dt, 2 dt, ... and the end time itself when dt does not divide it; an end time off a grid
     point by rounding only (the deployment's end is root-found) adds no sliver step."""
