@@ -25,9 +25,8 @@ def batch_base_motion(runs: list["ScenarioInputs"], t: np.ndarray, member: np.nd
     together (``wispsim.simulate_batch``). Constant spins and spin-ups of one rise time share their
     ramp (``SpinHistory.ramp``), which is then computed once for every row; tables run by run."""
     spins = [run.spin for run in runs]
-    first = spins[0]
-    if first.kind != "table" and all(s.kind == first.kind and s.rise_time == first.rise_time for s in spins):
-        ramp, ramp_rate = first.ramp(t)
+    if _one_ramp(spins):
+        ramp, ramp_rate = spins[0].ramp(t)
         final = np.stack([s.omega_final for s in spins])[member]
         return ramp[:, None] * final, ramp_rate[:, None] * final
     omega, omega_dot = np.empty((len(t), 3)), np.empty((len(t), 3))
@@ -39,8 +38,19 @@ def batch_base_motion(runs: list["ScenarioInputs"], t: np.ndarray, member: np.nd
 
 def base_motion_rows(runs: list["ScenarioInputs"], t) -> tuple[np.ndarray, np.ndarray]:
     """omega, omega_dot of several runs at the same times t, one row per (run, time), run first:
-    (len(runs) x len(t), 3) each."""
+    (len(runs) x len(t), 3) each; a shared ramp computed once at t."""
+    spins = [run.spin for run in runs]
+    if _one_ramp(spins):
+        ramp, ramp_rate = spins[0].ramp(t)
+        final = np.stack([s.omega_final for s in spins])[:, None, :]
+        return (ramp[:, None] * final).reshape(-1, 3), (ramp_rate[:, None] * final).reshape(-1, 3)
     return batch_base_motion(runs, np.tile(t, len(runs)), np.repeat(np.arange(len(runs)), len(t)))
+
+
+def _one_ramp(spins) -> bool:
+    """Whether the spins share ``SpinHistory.ramp``: constant spins, or spin-ups of one rise time."""
+    first = spins[0]
+    return first.kind != "table" and all(s.kind == first.kind and s.rise_time == first.rise_time for s in spins)
 
 
 class ScenarioInputs:

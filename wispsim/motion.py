@@ -41,8 +41,8 @@ class SpinHistory:
         return np.zeros(0)
 
     def ramp(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(r(t), r'(t)) with omega = r w and omega_dot = r' w, for the constant and spin-up kinds:
-        the same for every final vector w of one kind and rise time."""
+        """(r(t), r'(t)) with omega = r w and omega_dot = r' w (Eq. 33 for a spin-up), for the constant
+        and spin-up kinds: the same for every final vector w of one kind and rise time."""
         if self.kind == "constant":
             return np.ones(t.shape), np.zeros(t.shape)
         Tr = self.rise_time
