@@ -3,7 +3,7 @@
 dashboard's 8 x 8 default sweep; optionally a 50 x 50 grid on 2 workers.
 
     .venv/bin/python benchmarks/bench_sweep.py [--rows 64] [--big] [--write-docs]
-    .venv/bin/python benchmarks/bench_sweep.py --breakdown [--write-docs]   # one chain run, stage by stage
+    .venv/bin/python benchmarks/bench_sweep.py --breakdown [--write-docs]   # one chain and one beam run, stage by stage
     .venv/bin/python benchmarks/bench_sweep.py --batches [--write-docs]     # CPU per run by batch size
 
 Scenarios: Fig. 1 (15 -> 150 m extrusion, 600 s hold, 1 s outputs) over deployment duration
@@ -78,8 +78,11 @@ def frame_deviation(a, b) -> float:
 
 
 BREAK_BEGIN, BREAK_END = "<!-- chain_breakdown:begin -->", "<!-- chain_breakdown:end -->"
+BEAM_BREAK_BEGIN, BEAM_BREAK_END = "<!-- beam_breakdown:begin -->", "<!-- beam_breakdown:end -->"
 GRID = ("step grid: nodes, stages, identical steps after the inputs settle, smooth pieces (made afresh, as "
         "for a new deployment; the run below shares it with the runs before)")
+BEAM_GRID = ("step grid: nodes, identical steps after the inputs settle, smooth pieces (made afresh, as for a new "
+             "deployment; the run below shares it with the runs before)")
 
 
 def chain_breakdown(reps: int = 20) -> str:
@@ -101,13 +104,7 @@ def chain_breakdown(reps: int = 20) -> str:
     res = chain.simulate(ScenarioInputs(sc))
 
     def best(fn):
-        fn()
-        times = []
-        for _ in range(reps):
-            t = time.process_time()
-            fn()
-            times.append(time.process_time() - t)
-        return min(times) * 1e3
+        return best_cpu_ms(fn, reps)
 
     keep = np.concatenate([prep.coords, prep.tb.nu + prep.coords, [2 * prep.tb.nu]])
 
@@ -136,6 +133,83 @@ def chain_breakdown(reps: int = 20) -> str:
     out += [f"| {name} | {ms:.2f} | {'not in the run: shared' if name == GRID else f'{100 * ms / total:.0f} %'} |"
             for name, ms in rows]
     out.append(f"| whole run (model alone, with its summary) | {total:.2f} | 100 % |")
+    return "\n".join(out)
+
+
+def best_cpu_ms(fn, reps: int) -> float:
+    """The least CPU time of ``reps`` calls of ``fn`` after one warm-up call, in ms."""
+    fn()
+    times = []
+    for _ in range(reps):
+        t = time.process_time()
+        fn()
+        times.append(time.process_time() - t)
+    return min(times) * 1e3
+
+
+def beam_breakdown(reps: int = 20) -> str:
+    """Where one Fig. 1 continuous-beam run's CPU goes, stage by stage of the fast path (the calls
+    of ``wispsim.models.beam.fast_windows``, timed one by one, best of ``reps``), and which share of
+    it is the exponentials and the recurrence (the numerical kernels proper) against numpy's work
+    per call and per output row around them."""
+    import numpy as np
+
+    from wispsim import integrate as ig
+    from wispsim.inputs import ScenarioInputs
+    from wispsim.models import beam
+    from wispsim.propagators import SmoothPropagators
+    from wispsim.result import Result
+
+    sc = wispsim.preset("fig1").with_overrides({"model": "continuum"})
+    prep = beam.Prepared(ScenarioInputs(sc))
+    grid = prep.steps()
+    exponents = beam.step_exponents([prep], grid)
+    calls = []
+
+    def recorded(position, member):
+        calls.append((position, member))
+        return exponents(position, member)
+
+    def propagators(exps):
+        return SmoothPropagators(exps, grid.t0, grid.h, pieces=grid.pieces)
+
+    P = propagators(recorded)
+    X = [exponents(*c) for c in calls]
+    E = P(0, len(grid.h))[grid.run]
+    keep = np.concatenate([prep.active, prep.nu + prep.active, [2 * prep.nu]])
+    s0 = prep.initial_state()[keep][None]
+    res = beam.simulate(ScenarioInputs(sc))
+    q, qd = res.q[None], res.qdot[None]
+    parts = [
+        ("scenario inputs and preparation (deployment plan, spin, Eq. B5's constant terms from the cache)",
+         lambda: beam.Prepared(ScenarioInputs(sc))),
+        (BEAM_GRID, lambda: (beam.SHARED_STEPS.clear(), prep.steps())),
+        ("Magnus exponents at the pieces' nodes and checks: Eq. B5's coefficients at two Gauss points a step",
+         lambda: [exponents(*c) for c in calls]),
+        ("their exponentials (balanced scaling and squaring)", lambda: [ig.exponentials(x.copy()) for x in X]),
+        ("the series at every step", lambda: P(0, len(grid.h))),
+        ("the states' recurrence s_i+1 = E_i s_i (banded forward substitution)", lambda: ig.propagate(E, s0)),
+        ("outputs (Eqs. B1, B5, B9: tip, root moment from the inertia loads, shape samples, slope)",
+         lambda: beam.outputs([prep], prep.t_out, q, qd, "fast")),
+        ("summary (peaks, slope)", lambda: Result.summary.func(res)),
+    ]
+    total = best_cpu_ms(lambda: beam.simulate(ScenarioInputs(sc)).summary, reps)
+    rows = [(name, best_cpu_ms(fn, reps)) for name, fn in parts]
+    rows.insert(4, ("the pieces' series through the nodes and their checks (the rest of building the propagators)",
+                    best_cpu_ms(lambda: propagators(exponents), reps) - rows[2][1] - rows[3][1]))
+    kernels = sum(ms for name, ms in rows if name.startswith(("their exponentials", "the states' recurrence")))
+    rows.append(("the rest: Python, state arrays, Result, caches cold when the stages run in one go",
+                 total - sum(ms for name, ms in rows if name != BEAM_GRID)))
+    out = [f"One Fig. 1 continuous-beam run: {len(grid.run)} steps ({len(grid.h)} distinct, {len(grid.pieces)} smooth "
+           f"pieces), nu = {prep.nu} ({len(prep.active)} moving), {sum(len(c[0]) for c in calls)} exponentials, "
+           f"{len(prep.t_out)} outputs; CPU ms, best of {reps}:", "",
+           "| stage | CPU ms | share of the run |", "|---|---|---|"]
+    out += [f"| {name} | {ms:.2f} | {'not in the run: shared' if name == BEAM_GRID else f'{100 * ms / total:.0f} %'} |"
+            for name, ms in rows]
+    out += [f"| whole run (model alone, with its summary) | {total:.2f} | 100 % |", "",
+            f"The exponentials and the recurrence, the kernels a compiled language would speed up most, are "
+            f"{kernels:.2f} ms ({100 * kernels / total:.0f} %) of the run; were they free, the run would take "
+            f"{total - kernels:.2f} ms."]
     return "\n".join(out)
 
 
@@ -187,16 +261,18 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--big", action="store_true", help="also a 50 x 50 grid on the workers")
     ap.add_argument("--write-docs", action="store_true")
-    ap.add_argument("--breakdown", action="store_true", help="only: where one Fig. 1 chain run's CPU goes")
+    ap.add_argument("--breakdown", action="store_true", help="only: where one Fig. 1 run's CPU goes, chain and beam")
     ap.add_argument("--batches", action="store_true", help="only: CPU per run against the runs computed together")
     args = ap.parse_args()
-    for wanted, table, begin, end in ((args.batches, batch_sizes, BATCH_BEGIN, BATCH_END),
-                                      (args.breakdown, chain_breakdown, BREAK_BEGIN, BREAK_END)):
-        if wanted:  # one table alone
-            text = table()
-            print(text)
-            if args.write_docs:
-                write_block(begin, end, text)
+    tables = {"batches": [(batch_sizes, BATCH_BEGIN, BATCH_END)],
+              "breakdown": [(chain_breakdown, BREAK_BEGIN, BREAK_END), (beam_breakdown, BEAM_BREAK_BEGIN, BEAM_BREAK_END)]}
+    for option, wanted in tables.items():
+        if getattr(args, option):  # these tables alone
+            for table, begin, end in wanted:
+                text = table()
+                print(text)
+                if args.write_docs:
+                    write_block(begin, end, text)
             return
     from distributed import Client
 
