@@ -21,6 +21,7 @@ from wispsim.modal import build_tables
 from wispsim.inputs import ScenarioInputs
 from wispsim.models import beam, chain
 from wispsim.models.chain import Prepared, reference
+from wispsim.scenario import MAX_LINKS
 
 
 def best_of(fn, repeats, clock=time.perf_counter):
@@ -287,10 +288,16 @@ def frontier_section(report) -> list[str]:
     out += [f"| {r['model']} | {r['setting']} | {r['ms']:.2f} | {100 * r['error_y1']:+.3f} % | {100 * r['error_M']:+.3f} % |"
             for r in rows]
     fresh = by[("continuum", FRESH_GRID)]
+    worse = all(abs(chain025[k]) > abs(beam4[k]) for k in ("error_y1", "error_M"))
+    reach = ": the beam's accuracy is out of the chain's reach at any link length it takes" if worse else ""
     out += ["", f"Continuous beam, nu = 4: {beam4['ms']:.2f} ms ({fresh['ms']:.2f} ms when its step grid is made "
             "afresh, as for a new deployment; runs that differ only in the spin share it); the chain at L = 5 m takes "
             f"{chain5['ms'] / beam4['ms']:.1f}x as long (errors {100 * chain5['error_y1']:+.1f} % / "
-            f"{100 * chain5['error_M']:+.1f} %), at L = 0.25 m (about 1 % in M) {chain025['ms'] / beam4['ms']:.0f}x."]
+            f"{100 * chain5['error_M']:+.1f} %), at L = 0.25 m (about 1 % in M) {chain025['ms'] / beam4['ms']:.0f}x. "
+            f"L = 0.25 m is the finest link the chain takes on a 150 m boom (n* <= {MAX_LINKS}); there its peaks are "
+            f"{100 * chain025['error_y1']:+.2f} % / {100 * chain025['error_M']:+.2f} % off the converged ones, the "
+            f"beam's at nu = 4 {100 * beam4['error_y1']:+.2f} % / {100 * beam4['error_M']:+.2f} %{reach}. "
+            "Where the beam's time goes: docs/sweeps.md (`benchmarks/bench_sweep.py --breakdown`)."]
     a = report.get("allocator")
     if a:
         out += ["", "## Memory allocator", "",
