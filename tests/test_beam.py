@@ -529,7 +529,7 @@ def test_the_beams_steady_spin_start_is_the_equilibrium_under_the_spin_at_t0(mon
         return 0 * K, D, f
 
     monkeypatch.setattr(beam, "system", singular)
-    with pytest.raises(beam.SimulationError, match=r"^no steady-spin equilibrium at t = 0 \(the spun beam is singular\); "
+    with pytest.raises(wispsim.SimulationError, match=r"^no steady-spin equilibrium at t = 0 \(the spun beam is singular\); "
                                                    r"use initial_state = rest_undeformed$"):
         prep.initial_state()
 

@@ -79,7 +79,7 @@ def test_root_element_time_derivatives_are_the_material_ones():
 
     f = gb._root_element(s0, length - s0, ld, ldd, 1.0, 1.0, length)["fields"](
         np.array([(sigma - s0) / (length - s0)]))
-    (p0, d0), (pp, dp), (pm, dm) = at(t), at(t + e), at(t - e)
+    (p0, _), (pp, dp), (pm, dm) = at(t), at(t + e), at(t - e)
     np.testing.assert_allclose(f[1][0], (pp - pm) / (2 * e), rtol=1e-6)
     np.testing.assert_allclose(f[2][0], (pp - 2 * p0 + pm) / e**2, rtol=1e-4)
     np.testing.assert_allclose(f[4][0], (dp - dm) / (2 * e), rtol=1e-6)

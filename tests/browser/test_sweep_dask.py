@@ -16,8 +16,6 @@ from harness import start_server, wait_live
 from process_group import stop_group
 from test_dashboard import _png_colours
 
-import wispsim
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "app"))
 import sweep_view  # noqa: E402
 

@@ -397,7 +397,6 @@ def _cross(a, b):
 
 def _rhs_batch(ch: ChainParams, U, Ud, w, wd, d, dd, ddd):
     """Exact uddot for a batch. U, Ud (B, 2n); w, wd (B, 3); d, dd, ddd (B,)."""
-    n = ch.n
     m = ch.m
     r, rd, Jz, zconv = _kinematics(ch, U, Ud, d, dd)
     W = w[:, None, :]

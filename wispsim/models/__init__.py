@@ -6,4 +6,7 @@
 
 Each exposes ``simulate(inputs, method)``, ``stream(inputs, chunk_points)`` and
 ``spinning_frequencies(scenario, length)``; ``wispsim.simulate`` picks one by ``scenario.model``.
+What the two linear models share sits beside them: ``entry_points`` (their ``simulate``,
+``simulate_batch`` and ``stream`` over a windowed fast path) and ``frozen`` (the equations with
+their coefficients held at one time: the steady-spin initial state and the natural frequencies).
 """

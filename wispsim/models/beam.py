@@ -14,7 +14,7 @@ import numpy as np
 from ..beam_modes import (eigenfunctions, elastic_root_moment, matrices, modal_frequencies, root_moment, system,
                           system_terms, term_scalars)
 from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, SimulationError, length_limited, magnus_exponents,
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, DivergenceError, length_limited, magnus_exponents,
                          output_windows, small_matmul, small_matmul_t, step_nodes)
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
@@ -22,6 +22,8 @@ from ..result import Result
 from ..scenario import MAX_LENGTH_M, Scenario
 from ..shared import SharedStore
 from ..step_grid import StepGrid, step_grid
+from .entry_points import WindowedModel
+from .frozen import initial_state, oscillation_frequencies
 
 # Deflected shape for the 3D view and the slope (validity) check: points along the beam at
 # xi = 1, 1 - 1/n, ..., 1/n (tip first, like the chain's P_1..P_n), then the exit.
@@ -150,42 +152,12 @@ class Prepared:
         return qdd
 
     def initial_state(self) -> np.ndarray:
-        nu = self.nu
-        s0 = np.zeros(2 * nu + 1)
-        s0[-1] = 1.0
-        if self.base.initial_state == "steady_spin":
-            # Static equilibrium of Eq. B5 under the spin at t = 0, held steady.
+        """[q, q', 1] at t = 0; for a steady spin, Eq. B5's static equilibrium under the spin at t = 0."""
+        def steady():
             K, _, f = self.system(np.zeros(1), steady=True)
-            try:
-                s0[:nu] = np.linalg.solve(K[0], f[0])
-            except np.linalg.LinAlgError:
-                raise SimulationError("no steady-spin equilibrium at t = 0 (the spun beam is singular); "
-                                      "use initial_state = rest_undeformed") from None
-        return s0
+            return K[0], f[0]
 
-
-def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
-    """The beam on a scenario. ``method``: "fast" (Magnus) or "reference" (DOP853, rtol 1e-10)."""
-    prep = Prepared(inputs)
-    if method == "fast":
-        (_, (result,)), = fast_windows([prep], None)
-        return result
-    if method == "reference":
-        return reference(prep)
-    raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
-
-
-def simulate_batch(preps: list[Prepared]) -> list[Result]:
-    """The fast path of runs with one ``Prepared.batch_key`` (that differ only in the spin), computed
-    together: each result is its own ``simulate``'s to round-off."""
-    (_, results), = fast_windows(preps, None)
-    return results
-
-
-def stream(inputs: ScenarioInputs, chunk_points: int):
-    """Fast path in windows of ``chunk_points`` outputs: yields (progress 0..1, Result window)."""
-    for progress, (result,) in fast_windows([Prepared(inputs)], chunk_points):
-        yield progress, result
+        return initial_state(self.nu, self.base.initial_state, steady, "beam")
 
 
 def fast_windows(preps: list[Prepared], chunk_points: int | None):
@@ -360,12 +332,9 @@ def spinning_frequencies(scenario: Scenario, length: float) -> dict:
     zero, ell = np.zeros(1), np.array([float(length)])
     K, D, _ = system(mats, omega, omega_dot, ell, zero, zero, scenario.chain["exit_offset_m"], EI, EJ, rho,
                      np.zeros(nu))
-    A = np.zeros((2 * nu, 2 * nu))
-    A[:nu, nu:] = np.eye(nu)
-    A[nu:, :nu] = -K[0]
-    A[nu:, nu:] = -D[0]
-    lam = np.linalg.eigvals(A)
-    spinning = np.sort(np.abs(lam.imag[lam.imag > 1e-12]))
-    if spinning.size < nu:  # a mode driven unstable (real eigenvalues): report it as 0
-        spinning = np.concatenate([np.zeros(nu - spinning.size), spinning])
-    return {"n": 0, "nonrotating": np.sort(modal_frequencies(mats, EI, EJ, rho, ell)[0]), "spinning": spinning}
+    return {"n": 0, "nonrotating": np.sort(modal_frequencies(mats, EI, EJ, rho, ell)[0]),
+            "spinning": oscillation_frequencies(K[0], D[0])}
+
+
+_ENTRY_POINTS = WindowedModel(Prepared, fast_windows, reference)
+simulate, simulate_batch, stream = _ENTRY_POINTS.simulate, _ENTRY_POINTS.simulate_batch, _ENTRY_POINTS.stream

@@ -7,17 +7,19 @@ import numpy as np
 
 from ..equations import modal_acceleration, root_moment, system_matrices
 from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
-from ..integrate import (FAST_MAX_STEP_S, GAUSS, SimulationError, apply_switches, augmented_matrices,
+from ..integrate import (FAST_MAX_STEP_S, GAUSS, apply_switches, augmented_matrices,
                          integrate_reference, length_limited, magnus_exponents, output_windows, small_matmul,
                          step_nodes)
 from ..modal import tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
-from ..scenario import Scenario
+from ..scenario import MAX_LENGTH_M, Scenario
 from ..shared import SharedStore
 from ..stages import ChainStages
 from ..step_grid import StepGrid, step_grid
+from .entry_points import WindowedModel
+from .frozen import initial_state, oscillation_frequencies
 
 # Steps per input timescale for the fast path: 150 keeps x1, y1, M within ~2e-5 of the reference
 # for a 74 s spin-up (tests/test_accuracy.py); with the paper's 300 s spin-up or 1500 s T_max the
@@ -74,44 +76,16 @@ class Prepared(ChainStages):
         return self._steps_key() + (b.rho, b.EI, b.EJ, b.modes, b.r, tuple(np.ravel(self.zeta)), tuple(self.coords))
 
     def initial_state(self) -> np.ndarray:
-        nu = self.tb.nu
-        s0 = np.zeros(2 * nu + 1)
-        s0[-1] = 1.0
-        if self.base.initial_state == "steady_spin":
-            # Static equilibrium of Eq. 26 at the spin at t = 0, held steady (omega_dot = d_dot = d_ddot = 0).
+        """[q, q', 1] at t = 0; for a steady spin, Eq. 26's static equilibrium at the spin at t = 0
+        held steady (omega_dot = d_dot = d_ddot = 0)."""
+        def steady():
             n0 = np.array([self.plan.n_initial])
             omega, _, d, _, _ = self.inputs(np.array([0.0]), n0)
             zero3, zero = np.zeros((1, 3)), np.zeros(1)
             Kt, _, f = system_matrices(self.tb, n0, omega, zero3, d, zero, zero, self.zeta)
-            try:
-                s0[:nu] = np.linalg.solve(Kt[0], f[0])
-            except np.linalg.LinAlgError:
-                raise SimulationError("no steady-spin equilibrium at t = 0 (the spun chain is singular); "
-                                      "use initial_state = rest_undeformed") from None
-        return s0
+            return Kt[0], f[0]
 
-
-def simulate(inputs: ScenarioInputs, method: str = "fast") -> Result:
-    """The chain on a scenario. ``method``: "fast" (Magnus) or "reference" (DOP853, rtol 1e-10)."""
-    if method == "fast":
-        (_, (result,)), = fast_windows([Prepared(inputs)], None)
-        return result
-    if method == "reference":
-        return reference(Prepared(inputs))
-    raise ValueError(f"method must be 'fast' or 'reference', not {method!r}")
-
-
-def simulate_batch(preps: list[Prepared]) -> list[Result]:
-    """The fast path of runs with one ``Prepared.batch_key`` (that differ only in the spin), computed
-    together: each result is its own ``simulate``'s to round-off."""
-    (_, results), = fast_windows(preps, None)
-    return results
-
-
-def stream(inputs: ScenarioInputs, chunk_points: int):
-    """Fast path in windows of ``chunk_points`` outputs: yields (progress 0..1, Result window)."""
-    for progress, (result,) in fast_windows([Prepared(inputs)], chunk_points):
-        yield progress, result
+        return initial_state(self.tb.nu, self.base.initial_state, steady, "chain")
 
 
 SHARED_STEPS = SharedStore(64)  # Prepared.steps by what they depend on
@@ -248,8 +222,8 @@ def spinning_frequencies(scenario: Scenario, length: float) -> dict:
     of [[0, I], [-(K + Omega^2), -G]]. Returns {"n", "nonrotating", "spinning"} in rad/s.
     """
     L = scenario.chain["link_length_m"]
-    if not (np.isfinite(length) and L <= length <= 2000.0):
-        raise ValueError(f"--length: value {length!r} m is out of range (allowed {L:g} m <= length <= 2000 m)")
+    if not (np.isfinite(length) and L <= length <= MAX_LENGTH_M):
+        raise ValueError(f"--length: value {length!r} m is out of range (allowed {L:g} m <= length <= {MAX_LENGTH_M:g} m)")
     n = max(1, int(np.ceil(length / L - 1e-9)) - 1)
     EI, EJ = scenario.bending_stiffness
     tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, L, 2 * n, n)
@@ -257,13 +231,8 @@ def spinning_frequencies(scenario: Scenario, length: float) -> dict:
     d = np.array([scenario.chain["exit_offset_m"] + length - n * L])
     nn, zero = np.array([n]), np.zeros(1)
     Kt, G, _ = system_matrices(tb, nn, omega, omega_dot, d, zero, zero, np.zeros(2 * n))
-    nu = 2 * n
-    A = np.zeros((2 * nu, 2 * nu))
-    A[:nu, nu:] = np.eye(nu)
-    A[nu:, :nu] = -Kt[0]
-    A[nu:, nu:] = -G[0]
-    lam = np.linalg.eigvals(A)
-    spinning = np.sort(np.abs(lam.imag[lam.imag > 1e-12]))
-    if spinning.size < nu:  # a mode driven unstable (real eigenvalues): report it as 0
-        spinning = np.concatenate([np.zeros(nu - spinning.size), spinning])
-    return {"n": n, "nonrotating": np.sort(tb.omega[n - 1]), "spinning": spinning}
+    return {"n": n, "nonrotating": np.sort(tb.omega[n - 1]), "spinning": oscillation_frequencies(Kt[0], G[0])}
+
+
+_ENTRY_POINTS = WindowedModel(Prepared, fast_windows, reference)
+simulate, simulate_batch, stream = _ENTRY_POINTS.simulate, _ENTRY_POINTS.simulate_batch, _ENTRY_POINTS.stream
