@@ -57,14 +57,13 @@ RIPPLE_BEGIN, RIPPLE_END = "<!-- fastest_deployment_ripple:begin -->", "<!-- fas
 
 def ripple(around: float, profile: str = "smooth", rate: float = 1.0, half_width: int = 8) -> str:
     """Peak M by direct runs at 1 s steps of deployment.duration_s around a limit (the chain)."""
-    from wispsim.sweep.run import model_summary
-
     base = build_scenario(wispsim.preset("fig1").to_dict(), {"deployment.profile": profile, "spin.rate_deg_s": rate})
     out = ["| deployment.duration_s | peak M N m (1 s outputs) | at t s | meets M <= 135 | peak M N m (0.1 s outputs) |",
            "|---|---|---|---|---|"]
     for d in range(int(around) - half_width, int(around) + half_width + 1):
-        s = model_summary(build_scenario(base.to_dict(), {"deployment.duration_s": float(d)}))
-        fine = model_summary(build_scenario(base.to_dict(), {"deployment.duration_s": float(d), "output.dt_s": 0.1}))
+        s = wispsim.simulate(build_scenario(base.to_dict(), {"deployment.duration_s": float(d)})).summary
+        fine = wispsim.simulate(build_scenario(base.to_dict(), {"deployment.duration_s": float(d),
+                                                                 "output.dt_s": 0.1})).summary
         out.append(f"| {d} | {s['peak_root_moment_Nm']:.2f} | {s['peak_root_moment_time_s']:g} | "
                    f"{'yes' if s['peak_root_moment_Nm'] <= 135 else 'no'} | {fine['peak_root_moment_Nm']:.2f} |")
     return "\n".join(out)
