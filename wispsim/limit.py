@@ -30,7 +30,7 @@ from dataclasses import dataclass, field as dc_field
 from typing import Any, Callable
 
 from .scenario import Scenario, ScenarioError
-from .sweep.run import sweep_records
+from .sweep.run import check_workers, sweep_records
 from .sweep.spec import METRIC_COLUMNS, NUMERIC_KINDS, build_scenario, field_kind, known_fields, load_spec
 
 NUMERIC_KEYS = METRIC_COLUMNS + ("deployment_duration_s",)
@@ -193,6 +193,7 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
         raise ScenarioError([("tol", f"value {tol!r} is out of range (allowed 0 < tol < 1, a fraction of the range)")])
     if safe_end not in ("auto", "low", "high"):
         raise ScenarioError([("safe_end", f"value {safe_end!r} is not one of auto, low, high")])
+    check_workers(workers)
     base = (preset(scenario) if isinstance(scenario, str) else
             scenario if isinstance(scenario, Scenario) else Scenario.from_dict(scenario)).to_dict()
     cast = (lambda v: int(round(v))) if kind == "int" else float

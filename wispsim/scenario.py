@@ -140,29 +140,35 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _allowed(spec: Field) -> str:
+    """The "(allowed ...)" clause of a message about ``spec``'s value; empty for a field without a range."""
+    unit = f" {spec.unit}" if spec.unit else ""
+    return f" (allowed {_fmt_range(spec)}{unit})" if _fmt_range(spec) else ""
+
+
 def _check_number(path: str, v, spec: Field, errors, integer=False):
     if integer:
         if isinstance(v, float) and v.is_integer():
             v = int(v)
         if not isinstance(v, int) or isinstance(v, bool):
-            errors.append((path, f"value {_show(v)} is not an integer (allowed {_fmt_range(spec)})"))
+            errors.append((path, f"value {_show(v)} is not an integer{_allowed(spec)}"))
             return None
     elif not _is_number(v):
-        errors.append((path, f"value {_show(v)} is not a number"))
+        errors.append((path, f"value {_show(v)} is not a number{_allowed(spec)}"))
         return None
     try:
         finite = math.isfinite(v)
     except OverflowError:  # an int beyond the float range
-        errors.append((path, f"value {_show(v)} is out of range (allowed {_fmt_range(spec)})"))
+        errors.append((path, f"value {_show(v)} is out of range{_allowed(spec)}"))
         return None
     if not finite:
-        errors.append((path, f"value {_show(v)} is not finite"))
+        errors.append((path, f"value {_show(v)} is not finite{_allowed(spec)}"))
         return None
     bad_lo = spec.lo is not None and (v <= spec.lo if spec.lo_open else v < spec.lo)
     bad_hi = spec.hi is not None and v > spec.hi
     if bad_lo or bad_hi:
         unit = f" {spec.unit}" if spec.unit else ""
-        errors.append((path, f"value {_show(v)}{unit} is out of range (allowed {_fmt_range(spec)}{unit})"))
+        errors.append((path, f"value {_show(v)}{unit} is out of range{_allowed(spec)}"))
         return None
     return int(v) if integer else float(v)
 

@@ -145,12 +145,17 @@ def _run_dask(spec: SweepSpec, todo: list[int], scheduler, workers: int | None,
                 client.cancel(list(futures))
 
 
+def check_workers(workers) -> None:
+    """Refuse a worker count other than None (automatic), 0 (in-process) or N >= 1 (a LocalCluster of
+    N workers), before anything is written or started: ``LocalCluster(n_workers=-1)`` never returns."""
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 0):
+        raise ValueError(f"--workers: value {workers!r} is not an integer >= 0 (0: in-process; N: N worker processes)")
+
+
 def _choose_backend(n_todo: int, scheduler, workers):
     if scheduler:
         return "dask", None
     if workers is not None:
-        if workers < 0:
-            raise ValueError(f"--workers: value {workers} must be >= 0 (0: in-process)")
         return ("inprocess", None) if workers == 0 else ("dask", workers)
     cpus = os.cpu_count() or 1
     if n_todo > AUTO_DASK_ROWS and cpus > 1:
@@ -195,6 +200,7 @@ def sweep_records(spec: SweepSpec, scheduler=None, workers: int | None = None, o
     (the row records sorted by row, the attrs ``sweep`` puts on its DataFrame)."""
     if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
         raise ValueError(f"chunk_size: value {chunk_size!r} must be an integer >= 1")
+    check_workers(workers)
     sink, done = (None, {}) if out is None else open_sink(out, spec, resume)
     done = {r: rec for r, rec in done.items() if 0 <= r < spec.n_rows}
     records: dict[int, dict] = dict(done)
