@@ -80,3 +80,20 @@ def test_limit_refuses_a_bad_worker_count_without_starting_a_cluster(monkeypatch
         wispsim.limit("fig1", "deployment.duration_s", (50, 1500), ["linear_valid"], workers=workers)
     assert str(info.value) == (f"--workers: value {workers!r} is not an integer >= 0 "
                                "(0: in-process; N: N worker processes)")
+
+
+def test_a_spec_file_whose_base_is_not_a_file_names_the_path_it_looked_for(tmp_path, capsys):
+    """In a spec file a base that is no preset is a path relative to the spec (docs/sweeps.md):
+    a mistyped one is reported as the file it is not, not only as an unknown preset."""
+    (tmp_path / "sub").mkdir()
+    spec = tmp_path / "sub" / "spec.json"
+    spec.write_text(json.dumps({**SPEC, "base": "../mybase.json"}))
+    out = tmp_path / "out.csv"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    looked_for = str(tmp_path / "sub" / "../mybase.json")
+    assert capsys.readouterr().err == (
+        "wispsim: error: base: '../mybase.json' is neither a preset (fig1, fig2, fig4, fig5, fig6) nor a scenario "
+        f"file ({looked_for!r} is not a file; a path is relative to the spec file)\n")
+    assert not out.exists()
+    (tmp_path / "mybase.json").write_text(wispsim.preset("fig1").to_json())
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0

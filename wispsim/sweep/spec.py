@@ -287,6 +287,10 @@ def parse_spec(raw: Any, cap: int = MAX_SWEEP_ROWS, base_dir: str | os.PathLike 
             except (OSError, ValueError) as exc:
                 errors.append(("base", f"cannot read scenario file {str(path)!r}: {exc}"))
                 base_raw = None
+        else:  # a mistyped path, not a mistyped preset, is the likelier slip here: name both
+            errors.append(("base", f"{base_raw!r} is neither a preset ({', '.join(PRESETS)}) nor a scenario "
+                                   f"file ({str(path)!r} is not a file; a path is relative to the spec file)"))
+            base_raw = None
     base = _parse_base(base_raw, errors) if not (errors and base_raw is None) else None
     sets = raw.get("set", {})
     if not isinstance(sets, dict):
