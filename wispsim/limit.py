@@ -37,6 +37,9 @@ NUMERIC_KEYS = METRIC_COLUMNS + ("deployment_duration_s",)
 BOOLEAN_KEYS = ("linear_valid",)
 DEFAULT_SCAN = 21
 DEFAULT_TOL = 0.005
+# Integer fields whose valid values are multiples of a step: the search runs only those (the
+# validator refuses an odd chain.modes: nu/2 modes per principal plane).
+INT_STEP = {"chain.modes": 2}
 _BOUND = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*(<=|>=)\s*(\S+)\s*$")
 _BARE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*$")
 
@@ -196,12 +199,16 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
     check_workers(workers)
     base = (preset(scenario) if isinstance(scenario, str) else
             scenario if isinstance(scenario, Scenario) else Scenario.from_dict(scenario)).to_dict()
-    cast = (lambda v: int(round(v))) if kind == "int" else float
+    step = INT_STEP.get(field, 1)
+    cast = (lambda v: step * int(round(v / step))) if kind == "int" else float
     for end in (a, b):  # a range the validator refuses is an input error, not an unsafe result
         build_scenario(base, {field: cast(end)})
+    if cast(a) == cast(b):
+        raise ScenarioError([("between", f"the range {a:g}..{b:g} holds one value of {field}, {cast(a)} "
+                                         f"(its values are multiples of {step}): give a wider range")])
 
     width = b - a
-    step_min = max(tol * width, 1.0 if kind == "int" else 0.0)
+    step_min = max(tol * width, float(step) if kind == "int" else 0.0)
     planned = scan + math.ceil(math.log2(max(width / (scan - 1) / max(step_min, 1e-300), 1.0))) + 1
     seen: dict[float, dict] = {}
 
@@ -247,7 +254,7 @@ def limit(scenario: Scenario | dict | str, field: str, between, require, *, scan
         worst = {"value": worst_v, "requirement": wr, "margin": wm if math.isfinite(wm) else None,
                  **({k: seen[worst_v].get(k) for k in NUMERIC_KEYS + BOOLEAN_KEYS})}
         common = dict(field=field, between=(a, b), requirements=[str(r) for r in reqs], worst=worst,
-                      scan={"points": len(grid), "spacing": (b - a) / (scan - 1)}, tolerance=tol,
+                      scan={"points": len(grid), "spacing": (grid[-1] - grid[0]) / (len(grid) - 1)}, tolerance=tol,
                       safe_seen=[v for v in grid if ok[v]])
         if not ok[walk[0]]:
             inside = [v for v in grid[1:-1] if ok[v]]
