@@ -159,7 +159,7 @@ def _check_field(name: Any, between: Any) -> tuple[str, float, float]:
     kind = field_kind(name) if isinstance(name, str) else None
     if kind is None:
         raise ScenarioError([("field", f"unknown field {name!r} (known: {', '.join(known_fields())})")])
-    if kind not in NUMERIC_KINDS or kind == "float_or_list":
+    if kind not in NUMERIC_KINDS:  # chain.damping_ratio included: the search sets one value for every mode
         raise ScenarioError([("field", f"field {name!r} is not a number; a limit needs a numeric field")])
     ok = isinstance(between, (list, tuple)) and len(between) == 2 and all(
         isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in between)
