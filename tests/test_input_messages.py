@@ -97,3 +97,16 @@ def test_a_spec_file_whose_base_is_not_a_file_names_the_path_it_looked_for(tmp_p
     assert not out.exists()
     (tmp_path / "mybase.json").write_text(wispsim.preset("fig1").to_json())
     assert main(["sweep", str(spec), "--out", str(out)]) == 0
+
+
+@pytest.mark.parametrize("raw,field,message", [
+    ({"chain": {"modes": 3}}, "chain.modes",
+     "value 3 must be even (nu/2 modes per principal plane; allowed 2, 4, ..., 16)"),
+    ({"spin": {"table_t_s": 5}}, "spin.table_t_s", "value 5 is not a list of rows (allowed at most 10000)"),
+    ({"spin": {"table_omega_rad_s": [[0, 0, 0]] * 10001}}, "spin.table_omega_rad_s",
+     "10001 rows, over the cap of 10000"),
+])
+def test_messages_of_the_other_rules_say_what_is_allowed(raw, field, message):
+    with pytest.raises(ScenarioError) as info:
+        Scenario.from_dict(raw)
+    assert info.value.errors == [(field, message)]

@@ -207,7 +207,8 @@ def _parse_field(path: str, v, spec: Field, errors):
         return _check_number(path, v, spec, errors)
     if k == "table":
         if not isinstance(v, (list, tuple)) or len(v) > MAX_TABLE_ROWS:
-            errors.append((path, f"value is not a list of at most {MAX_TABLE_ROWS} rows"))
+            errors.append((path, f"{len(v)} rows, over the cap of {MAX_TABLE_ROWS}" if isinstance(v, (list, tuple))
+                           else f"value {_show(v)} is not a list of rows (allowed at most {MAX_TABLE_ROWS})"))
             return None
         return list(v)
     raise AssertionError(k)
@@ -390,7 +391,8 @@ def _cross_field_rules(s: dict, errors: list) -> None:
         errors.append(("boom.tube_wall_m", f"value {boom['tube_wall_m']} m must be less than half of "
                        f"boom.tube_outer_diameter_m = {boom['tube_outer_diameter_m']} m"))
     if chain["modes"] % 2:
-        errors.append(("chain.modes", f"value {chain['modes']} must be even (nu/2 modes per principal plane)"))
+        errors.append(("chain.modes", f"value {chain['modes']} must be even (nu/2 modes per principal plane; "
+                       f"allowed 2, 4, ..., {MAX_MODES})"))
     if isinstance(chain["damping_ratio"], list) and len(chain["damping_ratio"]) != chain["modes"]:
         errors.append(("chain.damping_ratio", f"list of {len(chain['damping_ratio'])} values; "
                        f"need one value or chain.modes = {chain['modes']} values"))
