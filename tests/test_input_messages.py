@@ -110,3 +110,17 @@ def test_messages_of_the_other_rules_say_what_is_allowed(raw, field, message):
     with pytest.raises(ScenarioError) as info:
         Scenario.from_dict(raw)
     assert info.value.errors == [(field, message)]
+
+
+def test_set_gives_a_text_field_the_text_as_typed(capsys):
+    """``--set`` parses its value as JSON; a name or description that reads as a number stays text
+    (it was refused: "name: value 2024 is not a string"), a JSON string is still unquoted."""
+    assert main(["scenario", "fig1", "--set", "name=2024", "--set", "description=1.5",
+                 "--set", "deployment.profile=smooth"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["name"], data["description"], data["deployment"]["profile"]) == ("2024", "1.5", "smooth")
+    assert main(["scenario", "fig1", "--set", 'name="fig1 fast"']) == 0
+    assert json.loads(capsys.readouterr().out)["name"] == "fig1 fast"
+    assert main(["scenario", "fig1", "--set", "deployment.hold_s=abc"]) == 2  # a number field keeps its check
+    assert capsys.readouterr().err == ("wispsim: error: deployment.hold_s: value 'abc' is not a number "
+                                       "(allowed >= 0 and <= 100000 s)\n")

@@ -14,7 +14,7 @@ import numpy as np
 
 from .presets import PRESETS, preset
 from .integrate import SimulationError
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, field_spec
 
 
 class UsageError(Exception):
@@ -36,9 +36,13 @@ def load_scenario(name_or_file: str, sets: list[str] | None = None) -> Scenario:
             raise UsageError(f"--set {item!r}: expected key=value, e.g. deployment.v_max_m_s=0.2")
         key, raw = item.split("=", 1)
         try:
-            overrides[key.strip()] = json.loads(raw)
+            value = json.loads(raw)
         except json.JSONDecodeError:
-            overrides[key.strip()] = raw
+            value = raw
+        spec = field_spec(key.strip())
+        if spec is not None and spec.kind in ("str", "choice") and not isinstance(value, str):
+            value = raw  # a text field takes the text as typed: --set name=2024 is the name "2024"
+        overrides[key.strip()] = value
     return scenario.with_overrides(overrides) if overrides else scenario
 
 
