@@ -44,7 +44,9 @@ def checked_base(base: dict | Scenario) -> dict | Scenario:
 def run_chunk(base: dict | Scenario, items: list[tuple[int, dict]]) -> list[dict]:
     """Build, validate and simulate a chunk of scenarios: one result record per (row, overrides).
 
-    The Dask task and the in-process unit of work (same code, so both give identical floats). The
+    The Dask task and the in-process unit of work (same code: a chunk gives the same floats on either;
+    the back ends chunk a sweep differently, and a row batched with other rows agrees to round-off,
+    docs/sweeps.md "Throughput"). The
     scenarios go to ``simulate_batch`` together (those that differ only in the spin are computed as
     one batch), without the continuous beam that ``simulate`` also runs on a chain's scenario for
     its discretization-error keys (the table has no such column; it halves a chain row's cost). A
