@@ -147,6 +147,45 @@ def test_chain_modes_are_asked_for_at_lengths_from_one_link_to_2000_m():
             spinning_frequencies(sc, length)
 
 
+def test_chain_modes_of_a_2000_m_boom_analyse_the_frozen_chain_alone(monkeypatch):
+    """At 2000 m with 5 m links (n = 399) every stage's tables with all 2n modes would take ~18 GB:
+    only the chain of n links is analysed. Its frequencies are still the cantilever's (closed form:
+    beta_k^2 sqrt(EI / (rho l^4)) at the chain's length (n + 1) L, within the chain's O(L/l)
+    discretisation) and, spun about b1, the rotating continuum's."""
+    analysed = []
+    clean = wispsim.modal.plane_modes
+
+    def recorded(n, *args):
+        analysed.append(n)
+        return clean(n, *args)
+
+    monkeypatch.setattr(wispsim.modal, "plane_modes", recorded)
+    ell = 2000.0
+    spin = 2.0 * math.sqrt(EI / (RHO * ell**4))
+    sc = wispsim.Scenario.from_dict({
+        "boom": {"EI_Nm2": EI, "EJ_Nm2": EI, "mass_per_length_kg_m": RHO},
+        "chain": {"link_length_m": 5.0, "modes": 4},
+        "spin": {"kind": "constant", "omega_rad_s": [spin, 0.0, 0.0]},
+        "deployment": {"operation": "fixed", "initial_length_m": 150.0, "hold_s": 10.0}})
+    f = spinning_frequencies(sc, ell)
+    assert f["n"] == 399 and analysed == [399]
+    exact = BETA_L**2 * math.sqrt(EI / (RHO * ell**4))
+    np.testing.assert_allclose(f["nonrotating"][0:6:2], exact, rtol=2e-3)
+    flap, lag = continuum.rotating_frequencies(EI, RHO, ell, spin, 2, n_elements=60)
+    np.testing.assert_allclose(f["spinning"][:4], np.sort(np.concatenate([flap, lag])), rtol=3e-3)
+
+
+def test_tables_from_a_later_stage_hold_the_same_rows():
+    full, later = build_tables(RHO, EI, 2 * EI, 5.0, 4, 9), build_tables(RHO, EI, 2 * EI, 5.0, 4, 9, first=6)
+    assert later.first == 6 and later.omega.shape == (4, 4)
+    for name in ("omega", "A", "B", "R", "S", "T", "U", "E", "E_h", "A_sum", "B_h", "mass_h2"):
+        np.testing.assert_array_equal(getattr(later, name), getattr(full, name)[5:], err_msg=name)
+    np.testing.assert_array_equal(later.up, full.up[5:])
+    np.testing.assert_array_equal(later.down[1:], full.down[6:])
+    assert not later.down[0].any() and full.down[5].any()  # the stage below 6 is not in the tables
+    np.testing.assert_array_equal(later.phi(7), full.phi(7))
+
+
 # --- 4. Fig. 4 against the continuum theory ----------------------------------------------------
 @pytest.fixture(scope="module")
 def fig4_continuum():

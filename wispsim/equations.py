@@ -2,7 +2,7 @@
 
 All functions are vectorised over time: ``n`` is an int array of stage indices (one per time),
 omega / omega_dot are (N, 3), d, d_dot, d_ddot are (N,). The modal sums come from
-``ModalTables`` gathered at n - 1. Z_k = d + (n - k + 1) L is the distance of P_k from O along b3;
+``ModalTables`` gathered at their rows n - first. Z_k = d + (n - k + 1) L is the distance of P_k from O along b3;
 sums like sum_k m_k Z_k A_ki are split as d * A_sum + A_h (see ``modal``).
 
 Derivation (docs/model.md): the linearised acceleration of P_k (Eq. 45) in b1, b2, b3 is
@@ -23,8 +23,8 @@ from .modal import ModalTables
 def _g(tb: ModalTables, name: str, n) -> np.ndarray:
     """Table rows for stages n: an int array (one stage per time) or a single int (a view, no copy)."""
     if isinstance(n, int):
-        return getattr(tb, name)[n - 1 : n]
-    return getattr(tb, name)[n - 1]
+        return getattr(tb, name)[n - tb.first : n - tb.first + 1]
+    return getattr(tb, name)[n - tb.first]
 
 
 def coefficients(tb: ModalTables, n, omega, omega_dot, d, d_dot, d_ddot):

@@ -287,7 +287,7 @@ def apply_switches(tb, E, stage, switch_after):
     if len(at) == 0:
         return E
     nu = tb.nu
-    P = np.where((switch_after[at] > 0)[:, None, None], tb.up[stage[at] - 1], tb.down[stage[at] - 1])
+    P = np.where((switch_after[at] > 0)[:, None, None], tb.up[stage[at] - tb.first], tb.down[stage[at] - tb.first])
     S = np.zeros((len(at), 2 * nu + 1, 2 * nu + 1))
     S[:, :nu, :nu] = S[:, nu : 2 * nu, nu : 2 * nu] = P
     S[:, 2 * nu, 2 * nu] = 1.0
@@ -320,7 +320,7 @@ def integrate_reference(tb, segments, inputs, zeta, s0, t_out, rtol=1e-10, atol=
             out[mask, : 2 * nu] = sol.y.T[np.searchsorted(eval_t, t_out[mask])]
             y = sol.y[:, -1]
         if switch:
-            P = tb.up[n - 1] if switch > 0 else tb.down[n - 1]
+            P = tb.up[n - tb.first] if switch > 0 else tb.down[n - tb.first]
             y = np.concatenate([P @ y[:nu], P @ y[nu:]])
     out[:, 2 * nu] = 1.0
     return out

@@ -25,7 +25,7 @@ from scipy.linalg import eig_banded
 
 from .chain import particle_masses, spring_moduli
 
-TABLE_VERSION = 4
+TABLE_VERSION = 5
 
 
 def plane_modes(n: int, rho: float, EI: float, L: float, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -55,7 +55,8 @@ def plane_modes(n: int, rho: float, EI: float, L: float, count: int) -> tuple[np
 
 @dataclass
 class ModalTables:
-    """Stacked per-n tables for n = 1..n_max (index n - 1). Arrays over modes have length nu."""
+    """Stacked per-n tables for n = first..n_max (row n - first; a run's tables start at 1, a frozen
+    chain's, for its frequencies, hold its own n alone). Arrays over modes have length nu."""
 
     rho: float
     EI: float
@@ -81,10 +82,11 @@ class ModalTables:
     mass_h2: np.ndarray  # sum m_k h_k^2
     up: np.ndarray  # (N, nu, nu) q_{n+1} = up[n] q_n at an extrusion switch (Eqs. 21-25)
     down: np.ndarray  # (N, nu, nu) q_{n-1} = down[n] q_n at a retraction switch
+    first: int = 1  # the stage of row 0
 
     def phi(self, n: int) -> np.ndarray:
         """Phi_n of Eq. 21: (2n, nu), x rows then y rows."""
-        return np.vstack([self.A[n - 1, :n], self.B[n - 1, :n]])
+        return np.vstack([self.A[n - self.first, :n], self.B[n - self.first, :n]])
 
     def restricted(self, coords: np.ndarray) -> "ModalTables":
         """The tables over the modal coordinates ``coords`` only (for a plane at rest left out,
@@ -101,7 +103,7 @@ class ModalTables:
             pairs = {f.name: getattr(self, f.name)[:, c[:, None], c] for f in fields(self)
                      if f.name in ("R", "S", "T", "U", "E", "E_h", "up", "down")}
             kept[key] = ModalTables(self.rho, self.EI, self.EJ, self.L, len(c), self.n_max, mass=self.mass,
-                                    mass_h=self.mass_h, mass_h2=self.mass_h2, **per_mode, **pairs)
+                                    mass_h=self.mass_h, mass_h2=self.mass_h2, first=self.first, **per_mode, **pairs)
         return kept[key]
 
 
@@ -144,35 +146,38 @@ def reprojection(phi_from: np.ndarray, phi_to: np.ndarray, n_from: int, n_to: in
     return np.linalg.pinv(phi_to) @ delta
 
 
-def build_tables(rho: float, EI: float, EJ: float, L: float, nu: int, n_max: int) -> ModalTables:
-    """Modal analysis and sums for n = 1..n_max (nu/2 modes per plane; fewer columns are zero when n < nu/2)."""
+def build_tables(rho: float, EI: float, EJ: float, L: float, nu: int, n_max: int, first: int = 1) -> ModalTables:
+    """Modal analysis and sums for n = first..n_max (nu/2 modes per plane; fewer columns are zero
+    when n < nu/2). The switch matrices reach only stages in the tables: up at n_max and down at
+    ``first`` are zero."""
     p = nu // 2
-    N = n_max
+    stages = range(first, n_max + 1)
+    N = len(stages)
     omega = np.zeros((N, nu))
     A = np.zeros((N, n_max, nu))
     B = np.zeros((N, n_max, nu))
     sums = {k: [] for k in ("A_sum", "B_sum", "A_h", "B_h", "R", "S", "T", "U", "E", "E_h", "mass", "mass_h", "mass_h2")}
     ratio = np.sqrt(EJ / EI)
-    for n in range(1, n_max + 1):
+    for row, n in enumerate(stages):
         c = min(p, n)
         lam, phi = plane_modes(n, rho, EI, L, c)
         w = np.sqrt(np.maximum(lam, 0.0))
-        omega[n - 1, 0 : 2 * c : 2] = w
-        omega[n - 1, 1 : 2 * c : 2] = w * ratio
-        A[n - 1, :n, 0 : 2 * c : 2] = phi
-        B[n - 1, :n, 1 : 2 * c : 2] = phi
-        s = modal_sums(A[n - 1, :n], B[n - 1, :n], particle_masses(n, rho, L)[:n], L)
+        omega[row, 0 : 2 * c : 2] = w
+        omega[row, 1 : 2 * c : 2] = w * ratio
+        A[row, :n, 0 : 2 * c : 2] = phi
+        B[row, :n, 1 : 2 * c : 2] = phi
+        s = modal_sums(A[row, :n], B[row, :n], particle_masses(n, rho, L)[:n], L)
         for k in sums:
             sums[k].append(s[k])
     up = np.zeros((N, nu, nu))
     down = np.zeros((N, nu, nu))
-    phis = [np.vstack([A[n - 1, :n], B[n - 1, :n]]) for n in range(1, n_max + 1)]
-    for n in range(1, n_max + 1):
+    phis = [np.vstack([A[row, :n], B[row, :n]]) for row, n in enumerate(stages)]
+    for row, n in enumerate(stages):
         if n < n_max:
-            up[n - 1] = reprojection(phis[n - 1], phis[n], n, n + 1)
-        if n > 1:
-            down[n - 1] = reprojection(phis[n - 1], phis[n - 2], n, n - 1)
-    return ModalTables(rho, EI, EJ, L, nu, n_max, omega, A, B, up=up, down=down,
+            up[row] = reprojection(phis[row], phis[row + 1], n, n + 1)
+        if n > first:
+            down[row] = reprojection(phis[row], phis[row - 1], n, n - 1)
+    return ModalTables(rho, EI, EJ, L, nu, n_max, omega, A, B, up=up, down=down, first=first,
                        **{k: np.array(v) for k, v in sums.items()})
 
 
@@ -225,7 +230,7 @@ def _load(key: str, n_max: int) -> ModalTables | None:
         return None
     for name in ("rho", "EI", "EJ", "L"):
         kw[name] = float(kw[name])
-    kw["nu"], kw["n_max"] = int(kw["nu"]), int(kw["n_max"])
+    kw["nu"], kw["n_max"], kw["first"] = int(kw["nu"]), int(kw["n_max"]), int(kw["first"])
     return ModalTables(**kw)
 
 

@@ -10,7 +10,7 @@ from ..inputs import ScenarioInputs, base_motion_rows, batch_base_motion
 from ..integrate import (FAST_MAX_STEP_S, GAUSS, apply_switches, augmented_matrices,
                          integrate_reference, length_limited, magnus_exponents, output_windows, small_matmul,
                          step_nodes)
-from ..modal import tables
+from ..modal import build_tables, tables
 from ..motion import SpinHistory
 from ..propagators import SmoothPropagators
 from ..result import Result
@@ -43,7 +43,7 @@ class Prepared(ChainStages):
         self.coords = inputs.moving_coordinates(self.tb.nu)
         self.moving = self.tb.restricted(self.coords)
         self.moving_zeta = self.zeta[self.coords]
-        omega_max = float(self.tb.omega[self.plan.n_min - 1 : self.plan.n_max].max())
+        omega_max = float(self.tb.omega[self.plan.n_min - self.tb.first : self.plan.n_max - self.tb.first + 1].max())
         self.max_step = min(FAST_MAX_STEP_S, self.base.input_timescale() / STEPS_PER_TIMESCALE,
                             MAX_PHASE_PER_STEP_RAD / max(omega_max, 1e-12))
 
@@ -206,7 +206,7 @@ def particle_deflections(tb, n, q) -> tuple[np.ndarray, np.ndarray]:
     starts = np.flatnonzero(np.diff(n, prepend=-1))
     for a, b in zip(starts, np.append(starts[1:], len(n))):
         k = n[a]
-        for plane, modes in ((x, tb.A[k - 1, :k].T), (y, tb.B[k - 1, :k].T)):
+        for plane, modes in ((x, tb.A[k - tb.first, :k].T), (y, tb.B[k - tb.first, :k].T)):
             if len(q) == 1:  # written in place
                 small_matmul(q[0, a:b], modes, out=plane[0, a:b, :k])
             else:  # every run's outputs of the stage, one product
@@ -226,12 +226,14 @@ def spinning_frequencies(scenario: Scenario, length: float) -> dict:
         raise ValueError(f"--length: value {length!r} m is out of range (allowed {L:g} m <= length <= {MAX_LENGTH_M:g} m)")
     n = max(1, int(np.ceil(length / L - 1e-9)) - 1)
     EI, EJ = scenario.bending_stiffness
-    tb = tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, L, 2 * n, n)
+    # the frozen chain's own stage alone: every stage's tables with all 2n modes would take ~290 n^3
+    # bytes (4 GB at n = 199)
+    tb = build_tables(scenario.boom["mass_per_length_kg_m"], EI, EJ, L, 2 * n, n, first=n)
     omega, omega_dot = SpinHistory.from_spin(scenario.spin)(np.array([0.0]))
     d = np.array([scenario.chain["exit_offset_m"] + length - n * L])
     nn, zero = np.array([n]), np.zeros(1)
     Kt, G, _ = system_matrices(tb, nn, omega, omega_dot, d, zero, zero, np.zeros(2 * n))
-    return {"n": n, "nonrotating": np.sort(tb.omega[n - 1]), "spinning": oscillation_frequencies(Kt[0], G[0])}
+    return {"n": n, "nonrotating": np.sort(tb.omega[0]), "spinning": oscillation_frequencies(Kt[0], G[0])}
 
 
 _ENTRY_POINTS = WindowedModel(Prepared, fast_windows, reference)
