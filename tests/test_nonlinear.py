@@ -129,6 +129,19 @@ def test_a_folded_link_is_refused():
         assert np.all(np.isfinite(st.rhs(y, np.zeros(3), np.zeros(3), 1.0, 0.0, 0.0)))
 
 
+def test_a_folding_run_is_reported_as_a_failed_simulation_not_a_crash(tmp_path, capsys):
+    """Fig. 2 extruded in 28 s folds the exact chain: the CLI says so in one line (exit status 1),
+    as for any failed run, with no traceback and no output file."""
+    from wispsim.cli import main
+
+    out = tmp_path / "run.csv"
+    assert main(["run", "fig2", "--set", "model=nonlinear", "--set", "deployment.duration_s=28",
+                 "--out", str(out)]) == 1
+    assert capsys.readouterr().err == ("wispsim: simulation failed: a link turned 90 degrees to the b3 axis: the "
+                                       "chain folded (far outside the range of any beam model)\n")
+    assert not out.exists()
+
+
 def test_damping_is_modal_on_every_mode_and_matches_reference():
     n, L = 6, 1.3
     zeta = list(np.linspace(0.02, 0.13, 2 * n))  # x1, y1, x2, y2, ...

@@ -95,6 +95,7 @@ from scipy.linalg.lapack import dptsv
 
 from ..chain import particle_masses, spring_moduli, stiffness_matrix
 from ..inputs import ScenarioInputs
+from ..integrate import SimulationError
 from ..result import Result
 from ..scenario import Scenario
 from ..stages import ChainStages
@@ -108,8 +109,9 @@ GROW, SAFETY = 2.0, 0.7  # step-size controller: largest growth per step, safety
 H_FIRST_S = 0.01  # first step of each segment (a stage switch sets off fast transients)
 
 
-class NonlinearError(RuntimeError):
-    """The nonlinear integration failed (a link folded past 90 degrees, or the solver gave up)."""
+class NonlinearError(SimulationError):
+    """The nonlinear integration failed (a link folded past 90 degrees, or the solver gave up): a
+    ``SimulationError`` like the linear models', which the CLI and the dashboard report as such."""
 
 
 # ------------------------------------------------------------------------------------------------
