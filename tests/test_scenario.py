@@ -106,6 +106,17 @@ def test_cli_run_writes_csv_and_summary(tmp_path):
     assert max(float(r["root_moment_Nm"]) for r in rows) == pytest.approx(s["peak_root_moment_Nm"], rel=1e-15)
 
 
+def test_cli_run_writes_csv_to_standard_output_for_a_dash(tmp_path, capsys, monkeypatch):
+    """--out -: the CSV alone on standard output (pipes take it as it is), the summary line on
+    standard error; no file named '-'."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "fig1", "--out", "-", "--set", "deployment.hold_s=100"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == wispsim.simulate(wispsim.preset("fig1").with_overrides({"deployment.hold_s": 100})).to_csv()
+    assert captured.err.startswith("fig1") and "rows -> standard output" in captured.err
+    assert not (tmp_path / "-").exists()
+
+
 def test_cli_user_errors_exit_2_without_traceback(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text('{"chain": {"modes": 99}}')

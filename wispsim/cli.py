@@ -51,13 +51,18 @@ def _cmd_run(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set)
     result = simulate(scenario)
-    result.to_csv(args.out)
+    to_stdout = args.out == "-"
+    if to_stdout:
+        sys.stdout.write(result.to_csv())
+    else:
+        result.to_csv(args.out)
     if args.summary:
         Path(args.summary).write_text(result.summary_json() + "\n")
     s = result.summary
     print(f"{scenario.data['name']}: peak |x1| {s['peak_tip_x_m']:.4g} m, peak |y1| {s['peak_tip_y_m']:.4g} m, "
           f"peak M {s['peak_root_moment_Nm']:.4g} N m ({100 * s['root_moment_ratio']:.1f} % of allowable), "
-          f"{len(result.t)} rows -> {args.out} ({s['compute_time_s'] * 1e3:.0f} ms)")
+          f"{len(result.t)} rows -> {'standard output' if to_stdout else args.out} ({s['compute_time_s'] * 1e3:.0f} ms)",
+          file=sys.stderr if to_stdout else sys.stdout)
     for flag in s["flags"]:
         print(f"warning: {flag}", file=sys.stderr)
     return 0
@@ -153,7 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="simulate a preset or scenario JSON, write CSV")
     run.add_argument("scenario", help=f"preset ({', '.join(PRESETS)}) or scenario JSON file")
-    run.add_argument("--out", required=True, help="CSV file: " + ",".join(__import__("wispsim.result").result.CSV_COLUMNS))
+    run.add_argument("--out", required=True, help="CSV file ('-': standard output, the summary line then on "
+                     "standard error): " + ",".join(__import__("wispsim.result").result.CSV_COLUMNS))
     run.add_argument("--summary", help="JSON file for the summary (peaks, times, ratio, flags)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field by its JSON name, dotted")
     run.set_defaults(func=_cmd_run)
