@@ -320,6 +320,9 @@ def parse_spec(raw: Any, cap: int = MAX_SWEEP_ROWS, base_dir: str | os.PathLike 
             errors.append(("samples", f"value {samples} is over the cap of {cap} rows"))
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             errors.append(("seed", f"value {seed!r} is not an integer >= 0"))
+    else:  # a grid runs every combination of the axes: a sample count or seed would be ignored
+        errors.extend((key, f"value {raw[key]!r} is used by mode random only (this spec's mode is grid)")
+                      for key in ("samples", "seed") if key in raw)
     axes_raw = raw.get("axes")
     axes: list[Axis] = []
     if not isinstance(axes_raw, list) or not axes_raw:
