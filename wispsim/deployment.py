@@ -24,6 +24,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .scenario import SMOOTH_DEFAULT_DURATION_S
+
 
 class DeploymentError(ValueError):
     def __init__(self, field_name: str, message: str):
@@ -174,7 +176,7 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
     retract = op == "retract"
     T = dep["t_max_s"]
     if dep["profile"] == "smooth":
-        D = dep["duration_s"] if dep["duration_s"] is not None else SMOOTH_DEFAULT_DURATION
+        D = dep["duration_s"] if dep["duration_s"] is not None else SMOOTH_DEFAULT_DURATION_S
         p = DeploymentPlan(t_end=D, v=2 * distance / D, **base)
     else:
         duration = dep["duration_s"]
@@ -215,8 +217,6 @@ def _build_plan(dep: dict, link_length: float | None) -> DeploymentPlan:
         p.switch_times = _switch_times(p, 1e-9 * L)
     return p
 
-
-SMOOTH_DEFAULT_DURATION = 1387.0
 
 
 def _fit_v(distance, duration, T, offset, retract):

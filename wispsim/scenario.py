@@ -107,7 +107,7 @@ FIELDS: dict[str, dict[str, Field]] = {
                          doc="paper: Eqs. 34/35. smooth: speed v*sin^2(pi t/T), zero speed and acceleration at both ends."),
         "v_max_m_s": Field("float", 0.133, "m/s", "Paper profile: v_max.", 0.0, 100.0, True),
         "t_max_s": Field("float", 1500.0, "s", "Paper profile: T_max.", 0.0, MAX_SIM_TIME_S, True),
-        "duration_s": Field("opt_float", None, "s", "Deployment duration. smooth: required (null means 1387 s). "
+        "duration_s": Field("opt_float", None, "s", "Deployment duration. smooth: null means the paper's 1387 s. "
                             "paper: null uses v_max; a value fits v_max to it.", 0.0, MAX_SIM_TIME_S, True),
         "paper_offset_s": Field("opt_float", None, "s", "Paper profile: profile time at t = 0. null: the paper's "
                                 "timing (extrusion = time reverse of the Eq. 35 retraction; retraction from 0).", 0.0, MAX_SIM_TIME_S),
