@@ -33,7 +33,7 @@ from beam3d import Beam3D  # noqa: E402
 from library import LibraryView  # noqa: E402
 import limits_view  # noqa: E402
 import sweep_view  # noqa: E402
-from state import LABELS, UI_BY_NAME, AppState, runs_in_flight  # noqa: E402
+from state import LABELS, AppState, runs_in_flight  # noqa: E402
 from report import report_html_off_loop  # noqa: E402
 from views import TracePlots, summary_html  # noqa: E402
 from offloop import builder_then_document, idle_event, off_loop  # noqa: E402
@@ -168,16 +168,15 @@ class Controls:
         state = self.state
         if pname in SLIDERS:
             start, end, step = SLIDERS[pname]
-            f = UI_BY_NAME.get(pname)
-            lo, hi = f.bounds_ui() if f else (0.0, 1e5)
             value = getattr(state, pname)
             # a throttled slider plus a number box for exact values (lighter than EditableFloatSlider,
-            # whose per-widget JS link made each session's document noticeably slower to build)
+            # whose per-widget JS link made each session's document noticeably slower to build). The
+            # box has no bounds: Bokeh's spinner drops a typed value outside them without a word, so
+            # every value goes to the validator, which explains a bad one under the widget.
             slider = pn.widgets.FloatSlider(label=LABELS[pname], start=min(start, value), end=max(end, value),
                                             step=step, value=value, sizing_mode="stretch_width",
                                             format="0[.]000", margin=(5, 5, 5, 10))
-            box = pn.widgets.FloatInput(value=value, start=lo, end=hi, step=step, width=90, align="end",
-                                        margin=(5, 10, 5, 0))
+            box = pn.widgets.FloatInput(value=value, step=step, width=90, align="end", margin=(5, 10, 5, 0))
             self._bind(pname, slider, [(slider, "value_throttled"), (box, "value")], [slider, box])
         elif pname == "modes":
             modes = pn.widgets.IntSlider(label=LABELS["modes"], start=2, end=16, step=2, value=state.modes,

@@ -244,6 +244,16 @@ async def _no_wait():
     pass
 
 
+def _shown_bound(x: float, upper: bool, closed: bool) -> str:
+    """Bound ``x`` to 6 significant digits; a closed one rounded inwards, so that the value shown
+    is itself allowed (0.5 rad/s is 28.64789 deg/s: "<= 28.6479" would refuse 28.6479)."""
+    text = f"{x:.6g}"
+    if closed and x and (float(text) > x if upper else float(text) < x):
+        step = 10.0 ** (math.floor(math.log10(abs(x))) - 5)
+        text = f"{x - step if upper else x + step:.6g}"
+    return text
+
+
 def describe_error(exc: ScenarioError) -> str:
     return "; ".join(f"{f}: {m}" for f, m in exc.errors)
 
@@ -453,14 +463,27 @@ class AppState(param.Parameterized):
                 raw["name"] = f"{self.preset}-modified"
         return Scenario.from_dict(raw)
 
+    def _in_ui_units(self, field: str, pname: str) -> str:
+        """For an error on a field the widget shows in other units (deg/s, GPa): the value and the
+        allowed range as typed, so that nobody converts rad/s back to deg/s to see what to type."""
+        f = UI_BY_NAME.get(pname)
+        if f is None or f.factor == 1.0 or f.dotted != field.split("[")[0]:
+            return ""
+        lo, hi = f.bounds_ui()
+        allowed = " and ".join(([] if lo is None else [f"{'>' if f.spec.lo_open else '>='} "
+                                                       f"{_shown_bound(lo, False, not f.spec.lo_open)}"])
+                               + ([] if hi is None else [f"<= {_shown_bound(hi, True, True)}"]))
+        return f" — as entered: {f.label} = {getattr(self, pname):.6g} {f.unit} (allowed {allowed} {f.unit})"
+
     def _set_errors(self, exc: ScenarioError):
         errs: dict[str, str] = {}
+        texts = []
         for field, msg in exc.errors:
             key = field_to_param(field)
-            text = f"{field}: {msg}"
+            texts.append(text := f"{field}: {msg}{self._in_ui_units(field, key)}")
             errs[key] = errs[key] + "; " + text if key in errs else text
         self.errors = errs
-        self.message = "Invalid input — " + describe_error(exc) + ". The previous result is still shown."
+        self.message = "Invalid input — " + "; ".join(texts) + ". The previous result is still shown."
         self.message_kind = "danger"
 
     # ---- running -----------------------------------------------------------------------------

@@ -75,6 +75,25 @@ def test_invalid_input_names_the_field_and_keeps_the_previous_result(st):
     assert st.errors == {} and st.generation == gen + 1 and st.scenario == wispsim.preset("fig1")
 
 
+def test_an_error_on_a_converted_field_gives_the_value_and_range_in_the_widgets_units(st):
+    """ω₁ is typed in deg/s, E in GPa; the validator speaks rad/s and Pa. 0.5 rad/s is 28.647890 deg/s
+    (180 / pi * 0.5), so the largest ω₁ a message may offer is 28.6478: 28.6479 is over the limit."""
+    good = st.result
+    st.omega1_deg_s = 40.0
+    msg = st.errors["omega1_deg_s"]
+    assert "spin.omega_rad_s[0]" in msg and "ω₁ = 40 deg/s (allowed >= -28.6478 and <= 28.6478 deg/s)" in msg
+    assert "ω₁ = 40 deg/s" in st.message and st.result is good
+    st.omega1_deg_s = 28.6479
+    assert "omega1_deg_s" in st.errors and st.result is good
+    st.omega1_deg_s = 28.6478  # the bound the message gave runs
+    assert st.errors == {} and st.result is not good
+    st.youngs_modulus_GPa = 0.0
+    assert "Young's modulus E = 0 GPa (allowed > 1e-06 and <= 10000 GPa)" in st.errors["youngs_modulus_GPa"]
+    st.youngs_modulus_GPa = 196.491
+    st.v_max_m_s = -1.0  # a field in its scenario units: the validator's message as it is
+    assert st.errors["v_max_m_s"] == "deployment.v_max_m_s: value -1.0 m/s is out of range (allowed > 0 and <= 100 m/s)"
+
+
 def test_modes_error_goes_next_to_nu(st):
     st.modes = 16
     st.initial_length_m = 20.0  # n = 3 links at the shortest stage: nu <= 6

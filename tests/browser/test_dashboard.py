@@ -210,6 +210,27 @@ def test_an_invalid_combination_is_explained_next_to_its_widget(app):
     assert app.errors() == [], app.errors()  # includes requests that failed (e.g. to a CDN)
 
 
+def test_a_typed_value_outside_the_fields_range_is_explained_not_dropped(app):
+    """A number box passes every value to the validator: Bokeh's spinner with bounds kept its old
+    value for a typed 40 deg/s, with no message, the box showing 40 over the result for 1 deg/s."""
+    app.open()
+    _type_value(app, "omega1_deg_s", 40)
+    message = app.page.locator(".ws-w-omega1_deg_s .ws-field-error").get_by_text(
+        "ω₁ = 40 deg/s (allowed >= -28.6478 and <= 28.6478 deg/s)")
+    message.first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert "spin.omega_rad_s[0]" in message.first.inner_text()
+    assert app.peak_M_text() == preset_peak("fig1")  # the last good result stays
+    _type_value(app, "dt_s", 0)  # below the range, in a field's own units
+    app.page.locator(".ws-w-dt_s .ws-field-error").get_by_text(
+        "output.dt_s: value 0.0 s is out of range (allowed > 0.001 and <= 10000 s)").first.wait_for(
+        timeout=UPDATE_TIMEOUT_MS)
+    _type_value(app, "dt_s", 1)
+    _type_value(app, "omega1_deg_s", 2)
+    assert app.wait_peak_not(preset_peak("fig1")) == omega1_peak(2.0)  # the app kept running
+    message.first.wait_for(state="hidden", timeout=UPDATE_TIMEOUT_MS)
+    assert app.errors() == [], app.errors()
+
+
 def test_bad_upload_shows_the_error_and_the_app_keeps_working(app, tmp_path):
     app.open()
     bad = tmp_path / "bad.json"
