@@ -65,6 +65,7 @@ AXES: dict[str, tuple[str, float, float, str]] = {
 LABEL_OF = {v[0]: k for k, v in AXES.items()}
 DEFAULT_X, DEFAULT_Y = "Deployment duration", "Spin rate |ω|"
 DEFAULT_COUNT = 8
+MARGIN_RANGE = (0.05, 5.0)  # the boundary's M / allowable
 
 RATIO_PALETTE = interp_palette(RdYlGn11, 256)  # green (0) -> yellow (1.0, the allowable) -> red (2)
 DEFLECTION_PALETTE = "Viridis256"
@@ -200,13 +201,15 @@ class SweepView(pn.viewable.Viewer):
         self.dask_state: tuple[str, str] | None = None  # ("ok", "N workers") / ("down", why); None: not checked
         base = self._base_or_fig1()
         labels = list(AXES)
-        count_max = MAX_COUNT_DASK if self.address else MAX_COUNT
+        self.count_max = MAX_COUNT_DASK if self.address else MAX_COUNT
         self.x_axis = pn.widgets.Select(label="x axis", options=labels, value=DEFAULT_X, width=200)
         self.y_axis = pn.widgets.Select(label="y axis", options=labels, value=DEFAULT_Y, width=200)
         self.x_lo, self.x_hi = pn.widgets.FloatInput(label="from", width=95), pn.widgets.FloatInput(label="to", width=95)
         self.y_lo, self.y_hi = pn.widgets.FloatInput(label="from", width=95), pn.widgets.FloatInput(label="to", width=95)
-        self.x_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=count_max, width=80)
-        self.y_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, start=1, end=count_max, width=80)
+        # no start / end on these boxes: Bokeh's spinner keeps its old value for a typed one outside
+        # them, silently; make_spec and _on_margin say what is allowed instead
+        self.x_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, width=80)
+        self.y_n = pn.widgets.IntInput(label="points", value=DEFAULT_COUNT, width=80)
         self._set_range(self.x_axis.value, self.x_lo, self.x_hi, base)
         self._set_range(self.y_axis.value, self.y_lo, self.y_hi, base)
         self.x_axis.param.watch(lambda e: self._set_range(e.new, self.x_lo, self.x_hi, self._base_or_fig1()), "value")
@@ -214,8 +217,8 @@ class SweepView(pn.viewable.Viewer):
         self.run_button = pn.widgets.Button(label="Run sweep", color="primary", width=120)
         self.stop_button = pn.widgets.Button(label="Stop", color="default", width=80, disabled=True)
         self.progress = pn.indicators.Progress(value=0, max=100, width=210, bar_color="primary")  # under the two buttons
-        self.margin = pn.widgets.FloatInput(label="Boundary: M = allowable ×", value=1.0, start=0.05, end=5.0,
-                                            step=0.05, width=190)
+        self.margin = pn.widgets.FloatInput(label="Boundary: M = allowable ×", value=1.0, step=0.05, width=190)
+        self.level = 1.0  # the boundary drawn: the margin's last value in MARGIN_RANGE
         self.zoom_button = pn.widgets.Button(label="Zoom to the boundary", width=170, align="end",
                                              css_classes=["ws-sweep-zoom"])
         self.status = pn.pane.Markdown("Choose two axes and press **Run sweep**.", sizing_mode="stretch_width")
@@ -224,7 +227,7 @@ class SweepView(pn.viewable.Viewer):
         self.run_button.on_click(self._on_run_click)
         self.stop_button.on_click(lambda e: self.stop())
         self.zoom_button.on_click(self._on_zoom_click)
-        self.margin.param.watch(lambda e: self._push(), "value")
+        self.margin.param.watch(self._on_margin, "value")
 
         self.spec = None
         self.records: dict[int, dict] = {}
@@ -293,10 +296,32 @@ class SweepView(pn.viewable.Viewer):
         unit = AXES[label][3]
         lo_w.label, hi_w.label = (f"from ({unit})", f"to ({unit})") if unit else ("from", "to")
 
+    def margin_error(self) -> str | None:
+        """Why the margin box's value cannot be the boundary's level, or None."""
+        m, (lo, hi) = self.margin.value, MARGIN_RANGE
+        if m is not None and lo <= m <= hi:
+            return None
+        return (f"Boundary: M = allowable × {m}: out of range (allowed {lo:g}..{hi:g}); "
+                f"the boundary drawn is × {self.level:g}")
+
+    def _on_margin(self, event):
+        error = self.margin_error()
+        if error is None:
+            self.level = float(self.margin.value)
+            self._push()
+        else:
+            self.status.object = html.escape(error)
+
     def make_spec(self):
         """The validated SweepSpec for the current widgets and base scenario (raises ScenarioError)."""
         if self.x_axis.value == self.y_axis.value:
             raise ScenarioError([("axes", "choose two different axes")])
+        if self.margin_error():
+            raise ScenarioError([("margin", self.margin_error())])
+        for name, box in (("x", self.x_n), ("y", self.y_n)):
+            if box.value is not None and not 1 <= box.value <= self.count_max:
+                raise ScenarioError([(f"{name} axis points", f"value {box.value} is out of range "
+                                                             f"(allowed 1..{self.count_max})")])
         base = self.get_base()
         base = base if isinstance(base, Scenario) else Scenario.from_dict(base)
         x = (AXES[self.x_axis.value][0], self.x_lo.value, self.x_hi.value, self.x_n.value)
@@ -406,7 +431,7 @@ class SweepView(pn.viewable.Viewer):
                 vals = {r: cell_values(records[r]) for r in new}
                 self.source.patch({k: [(r, vals[r][k]) for r in new] for k in VALUE_COLUMNS})
                 self._shown.update(new)
-        level = float(self.margin.value or 1.0)
+        level = self.level
         key = (id(spec), len(records), level)
         if key != self._contour_key:  # the contour costs ~20 ms at 10 000 cells: only when it can change
             self.contour.data = contour_lines(spec, records, level)
@@ -434,7 +459,7 @@ class SweepView(pn.viewable.Viewer):
             head += f" in {self.elapsed_s:.1f} s ({self.done / self.elapsed_s:.3g} /s, {html.escape(self.ran_on)})"
         parts = [head]
         if ok:
-            level = float(self.margin.value or 1.0)
+            level = self.level
             k = max(ok, key=lambda i: data["ratio"][i])
             over = sum(1 for i in ok if data["ratio"][i] > level)
             parts.append(f"max M/allowable **{data['ratio'][k]:.3g}** at ({data['x'][k]:.4g}, {data['y'][k]:.4g})")
@@ -472,7 +497,10 @@ class SweepView(pn.viewable.Viewer):
         """Set the axis ranges around the boundary contour of the last sweep; False (and why, in the
         status line) when there is none."""
         spec = self.spec
-        level = float(self.margin.value or 1.0)
+        level = self.level
+        if self.margin_error():
+            self.status.object = html.escape(self.margin_error())
+            return False
         if spec is None or self.running:
             self.status.object = "Run a sweep first; then **Zoom to the boundary** narrows it to the contour."
             return False

@@ -174,8 +174,35 @@ def test_the_default_grid_shows_the_boundary_and_zoom_narrows_to_it():
     assert x0 <= min(xs) and max(xs) <= x1
     zoomed = view.run_blocking()
     assert zoomed.grid[0][0] == x0 and view.contour.data["xs"]  # the boundary is still on the zoomed grid
-    view.margin.value = 10.0  # no cell reaches 10 x the allowable: nothing to zoom to, and why
+    view.margin.value = 5.0  # no cell reaches 5 x the allowable (the largest margin): nothing to zoom to, and why
     assert not view.zoom_to_boundary() and "not on this grid" in view.status.object
+
+
+def test_points_and_a_margin_outside_their_range_are_explained_and_the_boundary_kept():
+    """The boxes take any number (the browser's bounded spinner dropped one outside its bounds
+    silently); points beyond 1..MAX_COUNT and a margin beyond MARGIN_RANGE are refused by name."""
+    view = small_view([])
+    view.run_blocking()
+    lines = view.contour.data
+    for box, name in ((view.x_n, "x"), (view.y_n, "y")):
+        for n in (0, sweep_view.MAX_COUNT + 1):
+            box.value = n
+            with pytest.raises(ScenarioError, match=rf"{name} axis points: value {n} is out of range "
+                                                    rf"\(allowed 1\.\.{sweep_view.MAX_COUNT}\)"):
+                view.make_spec()
+            asyncio.run(view._on_run_click())
+            assert f"Cannot run: {name} axis points: value {n}" in view.status.object and not view.running
+        box.value = sweep_view.MAX_COUNT
+        view.make_spec()
+        box.value = 2
+    view.margin.value = 0.0
+    assert "× 0.0: out of range (allowed 0.05..5); the boundary drawn is × 1" in view.status.object
+    assert view.contour.data is lines and view.level == 1.0
+    assert not view.zoom_to_boundary() and "out of range" in view.status.object
+    with pytest.raises(ScenarioError, match="out of range"):
+        view.make_spec()
+    view.margin.value = 0.05  # the bound itself is allowed
+    assert view.level == 0.05 and "over allowable × 0.05" in view.status.object
 
 
 def test_live_updates_are_patches_that_end_equal_to_the_full_table(monkeypatch):

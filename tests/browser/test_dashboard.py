@@ -441,3 +441,24 @@ def test_the_continuous_beam_as_a_model_and_as_an_overlay(app):
                                " return false; }", timeout=UPDATE_TIMEOUT_MS)
     assert max(app.source("beam")["M"]) == pytest.approx(beam["peak_root_moment_Nm"], rel=1e-12)
     assert app.errors() == [], app.errors()
+
+
+def test_sweep_points_outside_the_cap_are_refused_by_name_in_the_page(app):
+    """Typed 100 points (cap 50) was kept at 8 by the bounded spinner and the 8 x 8 grid ran."""
+    app.open()
+    app.page.get_by_text("Sweep", exact=True).first.click()
+    points = app.page.locator(".bk-input-group:has-text('points') input")
+    points.first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    points.nth(0).fill("100")
+    points.nth(0).press("Enter")
+    app.page.get_by_role("button", name="Run sweep").first.click()
+    app.page.get_by_text("Cannot run: x axis points: value 100 is out of range (allowed 1..50)").first.wait_for(
+        timeout=UPDATE_TIMEOUT_MS)
+    assert app.source("sweep_cells")["row"] == []  # nothing ran
+    points.nth(0).fill("2")
+    points.nth(0).press("Enter")
+    points.nth(1).fill("2")
+    points.nth(1).press("Enter")
+    app.page.get_by_role("button", name="Run sweep").first.click()
+    app.page.get_by_text("4 / 4 scenarios in").first.wait_for(timeout=UPDATE_TIMEOUT_MS)
+    assert app.errors() == [], app.errors()
