@@ -13,6 +13,7 @@ import functools
 import html
 import io
 import logging
+import math
 import pathlib
 import sys
 import time
@@ -210,7 +211,10 @@ class Controls:
         def to_state(event, pname=pname):
             if pname in self._syncing or event.new is None and pname not in ("EI_Nm2", "EJ_Nm2"):
                 return
-            setattr(self.state, pname, event.new)
+            value = event.new
+            if isinstance(event.obj, pn.widgets.FloatSlider):  # a drag lands on 1.8699999999999992 for 1.87
+                value = round(value, max(0, -math.floor(math.log10(event.obj.step))))
+            setattr(self.state, pname, value)
 
         def to_widgets(event, pname=pname):
             self._syncing.add(pname)

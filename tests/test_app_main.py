@@ -180,3 +180,25 @@ def test_the_report_is_one_html_file_of_the_shown_run():
     assert text.count('"name":"Figure"') == 3  # the three plots in the embedded document
     assert "M beam" in text and "pin 1" in text  # the overlays on screen are in it
     assert not re.findall(r"""<(?:script|link|img|iframe)\b[^>]*(?:src|href)\s*=""", text)  # all inline
+
+
+def test_a_slider_release_is_the_value_on_its_step_not_the_float_it_landed_on():
+    """noUiSlider's steps of 0.01 from -3 land on 1.8699999999999992: the run, the URL and the box
+    beside the slider (which showed "1.869999") take 1.87, the value the slider's label shows."""
+    main = load_main()
+    import param
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    controls.card("spin")
+    controls.card("model")
+    for pname, landed, want in (("omega1_deg_s", 1.8699999999999992, 1.87),
+                                ("damping_ratio", 0.034999999999999996, 0.035)):
+        assert landed != want
+        slider = controls.widgets[pname]
+        with param.edit_constant(slider):
+            slider.value_throttled = landed
+        assert getattr(state, pname) == want and controls.inputs[pname].value == want
+    controls.inputs["omega1_deg_s"].value = 1.8699999999999992  # typed: exact values are kept
+    assert state.omega1_deg_s == 1.8699999999999992
