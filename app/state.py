@@ -165,6 +165,23 @@ def _diff(base, new):
     return out
 
 
+def _dotted(tree: dict, prefix: str = "") -> list[str]:
+    """The dotted paths of the leaves of a nested dict."""
+    out = []
+    for k, v in tree.items():
+        out += _dotted(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"]
+    return out
+
+
+def _edit_note(preset: str, base: dict, raw: dict) -> str:
+    """The description of preset ``preset`` (scenario dict ``base``) edited into ``raw``: the fields
+    changed, then the preset's own description; "" if only the name or description differ."""
+    changed = [f for f in _dotted(_diff(base, raw)) if f not in ("name", "description")]
+    if not changed:
+        return ""
+    return f"{preset} with {', '.join(changed)} changed. The preset: {base.get('description', '')}"
+
+
 def _merge(base: dict, over: dict) -> dict:
     """``base`` with ``over`` laid on top (nested); unknown keys are kept so the validator names them."""
     out = dict(base)
@@ -457,10 +474,15 @@ class AppState(param.Parameterized):
     def current_scenario(self) -> Scenario:
         """Validate the widget values with the core's validator (raises ScenarioError)."""
         raw = self.build_raw()
-        if self.preset != "custom" and _diff(Scenario.from_dict(wispsim.PRESETS[self.preset]).to_dict(), raw):
-            # the user edited a preset: keep the name honest in exports and the library
-            if raw.get("name") == self.preset:
+        if self.preset != "custom":
+            base = Scenario.from_dict(wispsim.PRESETS[self.preset]).to_dict()
+            note = _edit_note(self.preset, base, raw)
+            # the user edited a preset: keep the name and description honest on the page, in exports
+            # and the library (the preset's "spin 1 deg/s" stayed under a run at 3 deg/s)
+            if note and raw.get("name") == self.preset:
                 raw["name"] = f"{self.preset}-modified"
+            if note and raw.get("description") == base.get("description"):
+                raw["description"] = note
         return Scenario.from_dict(raw)
 
     def _in_ui_units(self, field: str, pname: str) -> str:
@@ -701,6 +723,8 @@ class AppState(param.Parameterized):
         base = (Scenario.from_dict(wispsim.PRESETS[self.preset]).to_dict() if self.preset in wispsim.PRESETS
                 else Scenario.defaults())
         diff = _diff(base, scn.to_dict())
+        if self.preset in wispsim.PRESETS and diff.get("description") == _edit_note(self.preset, base, scn.to_dict()):
+            del diff["description"]  # made again from the fields when the link is opened
         q = {"preset": self.preset}
         if diff:
             q["s"] = json.dumps(diff, separators=(",", ":"), allow_nan=False)

@@ -94,6 +94,28 @@ def test_an_error_on_a_converted_field_gives_the_value_and_range_in_the_widgets_
     assert st.errors["v_max_m_s"] == "deployment.v_max_m_s: value -1.0 m/s is out of range (allowed > 0 and <= 100 m/s)"
 
 
+def test_an_edited_preset_says_what_changed_instead_of_the_presets_description(st):
+    """Fig. 1's description says "spin 1 deg/s" and "then 600 s of hold": under a run at 3 deg/s it
+    was shown, downloaded and saved as the description of that run."""
+    preset = wispsim.preset("fig1").data["description"]
+    st.omega1_deg_s = 3.0
+    st.hold_s = 100.0
+    d = st.scenario.data
+    assert d["name"] == "fig1-modified"
+    assert d["description"] == f"fig1 with spin.omega_rad_s, deployment.hold_s changed. The preset: {preset}"
+    assert json.loads(st.scenario_json())["description"] == d["description"]
+    q = st.url_query()
+    assert "description" not in json.loads(q["s"])  # the link stays short: made again when opened
+    other = AppState()
+    assert other.load_query(q, run=False) and other.current_scenario() == st.scenario
+    st.omega1_deg_s, st.hold_s = 1.0, 600.0  # back to the preset: its own name and description
+    assert st.scenario == wispsim.preset("fig1") and st.url_query() == {"preset": "fig1"}
+    mine = wispsim.preset("fig1").with_overrides({"description": "my own words"})
+    st.load_scenario(mine, preset="fig1", run=False)
+    st.omega1_deg_s = 2.0
+    assert st.scenario.data["description"] == "my own words"  # a description someone wrote is kept
+
+
 def test_modes_error_goes_next_to_nu(st):
     st.modes = 16
     st.initial_length_m = 20.0  # n = 3 links at the shortest stage: nu <= 6
@@ -337,7 +359,9 @@ def test_sessions_are_independent():
 # ---- the continuous beam ----------------------------------------------------------------------------
 def test_the_continuous_beam_is_a_model_choice_and_presets_stay_the_chain(st):
     st.model = "continuum"
-    beam = wispsim.preset("fig1").with_overrides({"model": "continuum", "name": "fig1-modified"})
+    fig1 = wispsim.preset("fig1")
+    beam = fig1.with_overrides({"model": "continuum", "name": "fig1-modified", "description":
+                                f"fig1 with model changed. The preset: {fig1.data['description']}"})
     assert st.errors == {} and st.scenario == beam
     assert st.result.summary["model"] == "continuum"
     # streamed in windows: equal to the one-shot run up to round-off
