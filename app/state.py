@@ -706,7 +706,8 @@ class AppState(param.Parameterized):
         r = self.result
         if r is None:
             return
-        label = f"pin {len(self.pinned) + 1}: {r.scenario.data['name']} (peak M {r.summary['peak_root_moment_Nm']:.3g})"
+        label = (f"pin {len(self.pinned) + 1}: {r.scenario.data['name']} "
+                 f"(peak M {r.summary['peak_root_moment_Nm']:.3g} N·m)")
         entry = {"label": label, "t": r.t, "M": r.root_moment, "tip_x": r.tip_x, "tip_y": r.tip_y,
                  "length": r.length}
         self.pinned = (self.pinned + [entry])[-MAX_PINS:]

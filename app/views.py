@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import panel as pn
+from bokeh.core.properties import value
 from bokeh.models import ColumnDataSource, HoverTool, Span, Title
 from bokeh.plotting import figure
 
@@ -219,7 +220,15 @@ class TracePlots:
                             if on else _empty())
                 for rend in rends:
                     rend.visible = on
+                if on:  # which run it is ("pin 1" alone said nothing of it)
+                    self._relabel(rends, pins[i]["label"])
             self._legend_visibility()
+
+    def _relabel(self, rends, text):
+        for fig in self.figs:
+            for item in fig.legend[0].items:
+                if any(r in rends for r in item.renderers):
+                    item.label = value(text)
 
     def _legend_visibility(self):
         for fig in self.figs:

@@ -202,3 +202,26 @@ def test_a_slider_release_is_the_value_on_its_step_not_the_float_it_landed_on():
         assert getattr(state, pname) == want and controls.inputs[pname].value == want
     controls.inputs["omega1_deg_s"].value = 1.8699999999999992  # typed: exact values are kept
     assert state.omega1_deg_s == 1.8699999999999992
+
+
+def test_a_pin_is_named_in_the_plots_legends_by_its_run():
+    """The legends said "pin 1", "pin 2" only: which run each dashed line was went unsaid."""
+    load_main()
+    from state import AppState
+    from views import TracePlots
+
+    state = AppState()
+    state.run_sync()
+    plots = TracePlots(state)
+    state.pin()
+    state.omega1_deg_s = 2.0
+    state.pin()
+    labels = [p["label"] for p in state.pinned]
+    assert labels[0] == "pin 1: fig1 (peak M 10.6 N·m)"
+    assert labels[1] == "pin 2: fig1-modified (peak M 21.5 N·m)"
+    for fig in plots.figs:
+        shown = [item.label.value for item in fig.legend[0].items if item.visible]
+        assert [text for text in shown if text.startswith("pin")] == labels
+    state.clear_pins()
+    state.pin()  # a pin slot used again takes the new run's name
+    assert [item.label.value for item in plots.f_M.legend[0].items if item.visible][-1] == state.pinned[0]["label"]
