@@ -129,6 +129,9 @@ LABELS["duration_s"] = "Deployment duration (s)"
 LABELS["fit_duration"] = "Fit v_max to a target duration"
 
 PRESET_NAMES = tuple(wispsim.PRESETS)
+# the page has no table editor: a spin table comes in a scenario file
+TABLE_HINT = (" — a spin table comes from a scenario file: upload (Files) a JSON whose spin has table_t_s "
+              "and table_omega_rad_s (docs/scenario.md)")
 
 
 def field_to_param(field: str) -> str:
@@ -502,7 +505,9 @@ class AppState(param.Parameterized):
         texts = []
         for field, msg in exc.errors:
             key = field_to_param(field)
-            texts.append(text := f"{field}: {msg}{self._in_ui_units(field, key)}")
+            hint = (TABLE_HINT if field.split("[")[0] in ("spin.table_t_s", "spin.table_omega_rad_s")
+                    and not self._base["spin"].get("table_t_s") else "")
+            texts.append(text := f"{field}: {msg}{self._in_ui_units(field, key)}{hint}")
             errs[key] = errs[key] + "; " + text if key in errs else text
         self.errors = errs
         self.message = "Invalid input — " + "; ".join(texts) + ". The previous result is still shown."

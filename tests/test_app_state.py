@@ -116,6 +116,24 @@ def test_an_edited_preset_says_what_changed_instead_of_the_presets_description(s
     assert st.scenario.data["description"] == "my own words"  # a description someone wrote is kept
 
 
+def test_choosing_a_spin_table_with_none_loaded_says_where_a_table_comes_from(st):
+    """The Spin choice offers "table (from a file)"; with no table loaded the message was the
+    validator's alone ("need at least 2 rows"), which nothing on the page can act on."""
+    good = st.result
+    st.spin_kind = "table"
+    msg = st.errors["spin_kind"]
+    assert msg.startswith("spin.table_t_s: need at least 2 rows") and "upload (Files) a JSON" in msg
+    assert st.result is good
+    table = wispsim.preset("fig1").with_overrides({"spin.kind": "table", "spin.table_t_s": [0.0, 100.0],
+                                                   "spin.table_omega_rad_s": [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]})
+    st.load_scenario(table, run=False)
+    st.run_sync()
+    assert st.errors == {} and st.scenario == table
+    st.spin_kind = "constant"
+    st.spin_kind = "table"  # the file's table is still there: it runs
+    assert st.errors == {} and st.scenario == table
+
+
 def test_modes_error_goes_next_to_nu(st):
     st.modes = 16
     st.initial_length_m = 20.0  # n = 3 links at the shortest stage: nu <= 6
