@@ -108,14 +108,15 @@ def _signed_in(user: str) -> pn.pane.HTML:
                         styles={"color": "white", "margin-left": "auto"}, css_classes=["ws-user"])
 
 
-def _set_widget_value(widget, v):
-    """Set a widget from the state (widening a slider's range if needed), keeping its throttled value
-    in step so that moving it back to an earlier value later still registers as a change."""
-    if isinstance(v, float) and isinstance(widget, pn.widgets.FloatSlider):
-        if v < widget.start:
-            widget.start = v
-        if v > widget.end:
-            widget.end = v
+def _set_widget_value(widget, v, soft=None):
+    """Set a widget from the state, keeping its throttled value in step so that moving it back to an
+    earlier value later still registers as a change. A slider spans its ``soft`` (start, end) range
+    widened to take ``v``, and only as far as the value on screen needs: a mistyped 3000 m would
+    otherwise have left the length slider's 1..300 m in its first tenth for good."""
+    if isinstance(v, float) and isinstance(widget, pn.widgets.FloatSlider) and soft is not None:
+        start, end = min(soft[0], v), max(soft[1], v)
+        if (widget.start, widget.end) != (start, end):
+            widget.param.update(start=start, end=end)
     if widget.value != v:
         widget.value = v
     if "value_throttled" in widget.param and widget.value_throttled != v:
@@ -220,7 +221,7 @@ class Controls:
             self._syncing.add(pname)
             try:
                 for w in targets:
-                    _set_widget_value(w, event.new)
+                    _set_widget_value(w, event.new, SLIDERS.get(pname))
             finally:
                 self._syncing.discard(pname)
 

@@ -225,3 +225,27 @@ def test_a_pin_is_named_in_the_plots_legends_by_its_run():
     state.clear_pins()
     state.pin()  # a pin slot used again takes the new run's name
     assert [item.label.value for item in plots.f_M.legend[0].items if item.visible][-1] == state.pinned[0]["label"]
+
+
+def test_a_slider_widened_for_a_typed_value_narrows_again_when_the_value_comes_back():
+    """A mistyped 3000 m (refused by the validator) widened the length slider to 1..3000 m for good,
+    and a typed 40 deg/s left ω₁'s -3..3 deg/s in a sliver of a -3..40 slider."""
+    main = load_main()
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    controls.card("spin")
+    controls.card("deployment")
+    slider = controls.widgets["initial_length_m"]
+    assert (slider.start, slider.end) == (1.0, 300.0)
+    controls.inputs["initial_length_m"].value = 3000.0
+    assert "initial_length_m" in state.errors and (slider.start, slider.end, slider.value) == (1.0, 3000.0, 3000.0)
+    controls.inputs["initial_length_m"].value = 15.0
+    assert state.errors == {} and (slider.start, slider.end, slider.value) == (1.0, 300.0, 15.0)
+    omega = controls.widgets["omega1_deg_s"]
+    controls.inputs["omega1_deg_s"].value = 40.0
+    controls.inputs["omega1_deg_s"].value = -5.0  # below the soft range this time
+    assert (omega.start, omega.end, omega.value) == (-5.0, 3.0, -5.0)
+    controls.inputs["omega1_deg_s"].value = 1.0
+    assert (omega.start, omega.end, omega.value) == (-3.0, 3.0, 1.0)
