@@ -21,6 +21,8 @@ import wispsim
 from wispsim import Scenario, ScenarioError
 from wispsim.sweep import build_scenario
 
+from sweep_view import renamed
+
 POLL_S = 0.25
 DURATION_MIN_S = 10.0  # the short end of the duration search (the long end: the scenario's own limit)
 SMOOTH_DURATION_MAX_S = 5000.0  # a smooth profile's long end (a paper profile stops at its t_max_s)
@@ -157,7 +159,7 @@ class LimitsView(pn.viewable.Viewer):
         name = f"{self.base.data.get('name', 'scenario')} · {q['what'].lower()} {value:.4g} {q['unit']}"
         if self.margin_used != 1.0:
             name += f" (M ≤ allowable × {self.margin_used:g})"
-        return build_scenario(self.base.to_dict(), {q["field"]: value}).with_overrides({"name": name[:200]})
+        return renamed(build_scenario(self.base.to_dict(), {q["field"]: value}), name)
 
     def load(self, key: str):
         scn = self.limiting_scenario(key)

@@ -487,7 +487,7 @@ class SweepView(pn.viewable.Viewer):
         except ScenarioError as exc:
             self.status.object = html.escape(f"Cell {row} is not a valid scenario: {exc}")
             return
-        self.on_select(scenario.with_overrides({"name": cell_name(self.spec, row, scenario)}))
+        self.on_select(renamed(scenario, cell_name(self.spec, row, scenario)))
 
     def select_row(self, row: int):
         """Act as if the cell of ``row`` were clicked (tests)."""
@@ -613,6 +613,15 @@ def cell_name(spec, row: int, scenario: Scenario) -> str:
     parts = [f"{f.rpartition('.')[2]} {v:.4g}" if isinstance(v, float) else f"{f.rpartition('.')[2]} {v}"
              for f, v in spec.overrides(row).items()]
     return " · ".join([str(scenario.data.get("name", "sweep"))] + parts)[:200]
+
+
+def renamed(scenario: Scenario, name: str) -> Scenario:
+    """``scenario`` named ``name``, its description saying so before the base's own, which says
+    nothing of the values that made it (Fig. 1's "spin 1 deg/s" under a cell at 1.6 deg/s)."""
+    base = scenario.data.get("description", "")
+    name = name[:200]
+    text = f"{name}. The base: {base}" if base else name
+    return scenario.with_overrides({"name": name, "description": text[:2000]})
 
 
 def _axis_label(field: str) -> str:

@@ -54,7 +54,8 @@ def test_both_limits_hold_either_side_and_a_click_loads_the_limiting_scenario(mo
         scn = loaded[-1]
         assert "limit" not in scn.data["name"] and scn.data["name"].startswith("fig1 · ")
         at_limit = build_scenario(base.to_dict(), {field: res.limit})
-        assert scn.to_dict() | {"name": None} == at_limit.to_dict() | {"name": None}  # exactly the limit
+        named = {"name": None, "description": None}
+        assert scn.to_dict() | named == at_limit.to_dict() | named  # exactly the limit
         assert safe(scn, 1.0)  # direct runs: the limit is safe, the first unsafe value is not
         assert not safe(build_scenario(base.to_dict(), {field: res.first_unsafe}), 1.0)
         lo, hi = res.between
@@ -75,6 +76,7 @@ def test_a_margin_moves_the_limit_and_a_fixed_length_has_no_duration_to_shorten(
     assert res.status == "limit" and "M ≤ allowable × 0.5" in view.status.object
     scn = view.limiting_scenario("duration")
     assert "allowable × 0.5" in scn.data["name"]
+    assert scn.data["description"] == f"{scn.data['name']}. The base: {short_fig1().data['description']}"
     assert safe(scn, 0.5) and not safe(build_scenario(short_fig1().to_dict(), {q["field"]: res.first_unsafe}), 0.5)
     assert not safe(scn, 0.4)  # the margin was used: the limit sits near M = 0.5 allowable
 

@@ -66,6 +66,9 @@ def test_run_fills_the_maps_and_a_click_selects_that_scenario():
     expected = spec.scenario(4).to_dict()
     got = selected[0].to_dict()
     assert got.pop("name") == "fig1 · duration_s 1500 · rate_deg_s 0.25" and expected.pop("name") == "fig1"
+    # described by the cell first: fig1's own description ("spin 1 deg/s") is not this cell's
+    base_text = expected.pop("description")
+    assert got.pop("description") == f"fig1 · duration_s 1500 · rate_deg_s 0.25. The base: {base_text}"
     assert got == expected  # the cell's scenario, exactly (named after the cell)
     ov = spec.overrides(4)
     assert selected[0].deployment["duration_s"] == ov["deployment.duration_s"]
