@@ -154,8 +154,12 @@ class Controls:
         self.preset = pn.widgets.Select(label="Preset", options=PRESET_LABELS, value=state.preset,
                                         sizing_mode="stretch_width")
         self._bind("preset", self.preset, [(self.preset, "value")], [self.preset])
-        self.reset = pn.widgets.Button(label="Reset to preset", button_type="default", width=130)
+        self.reset = pn.widgets.Button(label="Reset to preset", button_type="default", width=130,
+                                       disabled=state.preset not in wispsim.PRESETS)
         self.reset.on_click(self._reset)
+        # a scenario from a file, the library, a link or a sweep has no preset to go back to: the
+        # button did nothing when pressed
+        state.param.watch(lambda e: setattr(self.reset, "disabled", e.new not in wispsim.PRESETS), "preset")
         self.description = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], sizing_mode="stretch_width")
         self.damping_note = pn.pane.HTML("", css_classes=["ws-note"], stylesheets=[CSS], visible=False)
         state.param.watch(self._on_errors, "errors")

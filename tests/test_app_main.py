@@ -249,3 +249,16 @@ def test_a_slider_widened_for_a_typed_value_narrows_again_when_the_value_comes_b
     assert (omega.start, omega.end, omega.value) == (-5.0, 3.0, -5.0)
     controls.inputs["omega1_deg_s"].value = 1.0
     assert (omega.start, omega.end, omega.value) == (-3.0, 3.0, 1.0)
+
+
+def test_reset_to_preset_is_off_for_a_scenario_that_has_no_preset():
+    main = load_main()
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    assert not controls.reset.disabled
+    state.load_upload(wispsim.preset("fig2").with_overrides({"name": "mine"}).to_json().encode(), "mine.json")
+    assert state.preset == "custom" and controls.reset.disabled  # pressing it did nothing
+    state.preset = "fig1"
+    assert not controls.reset.disabled
