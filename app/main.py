@@ -214,7 +214,10 @@ class Controls:
             self.inputs[pname] = targets[1]
 
         def to_state(event, pname=pname):
-            if pname in self._syncing or event.new is None and pname not in ("EI_Nm2", "EJ_Nm2"):
+            if pname in self._syncing:
+                return
+            if event.new is None and pname not in ("EI_Nm2", "EJ_Nm2"):
+                event.obj.value = getattr(self.state, pname)  # a cleared box showed blank over the run
                 return
             value = event.new
             if isinstance(event.obj, pn.widgets.FloatSlider):  # a drag lands on 1.8699999999999992 for 1.87

@@ -262,3 +262,20 @@ def test_reset_to_preset_is_off_for_a_scenario_that_has_no_preset():
     assert state.preset == "custom" and controls.reset.disabled  # pressing it did nothing
     state.preset = "fig1"
     assert not controls.reset.disabled
+
+
+def test_a_cleared_number_box_shows_the_value_in_use_again():
+    """Emptying ω₁'s box left it blank while the run on screen was for 1 deg/s; EI's blank means
+    "from the tube" and stays blank."""
+    main = load_main()
+    from state import AppState
+
+    state = AppState()
+    controls = main.Controls(state)
+    controls.card("spin")
+    controls.inputs["omega1_deg_s"].value = None
+    assert state.omega1_deg_s == 1.0 and controls.inputs["omega1_deg_s"].value == 1.0
+    controls.card("advanced").collapsed = False
+    controls.widgets["EI_Nm2"].value = 1000.0
+    controls.widgets["EI_Nm2"].value = None
+    assert state.EI_Nm2 is None and controls.widgets["EI_Nm2"].value is None
