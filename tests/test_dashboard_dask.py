@@ -53,7 +53,7 @@ def test_the_sweep_runs_on_the_worker_and_says_so(cluster):
     before = sum(cluster.executed().values())
     selected = []
     view = view_on(cluster.address, 3, 2, selected)
-    assert "checking" in view.where_text() and view.x_n.end == sweep_view.MAX_COUNT_DASK
+    assert "checking" in view.where_text() and view.count_max == sweep_view.MAX_COUNT_DASK
     spec = view.run_blocking()
     assert f"on Dask at {cluster.address}: 1 worker" in view.where.object
     assert f"on Dask at {cluster.address}" in view.status.object and "6 / 6 scenarios" in view.status.object
@@ -70,7 +70,7 @@ def test_the_sweep_runs_on_the_worker_and_says_so(cluster):
     view.x_n.value = view.y_n.value = 100
     assert view.make_spec().n_rows == sweep_view.MAX_ROWS_DASK
     view.x_n.value = 101
-    with pytest.raises(ScenarioError, match="cap of 10000"):
+    with pytest.raises(ScenarioError, match=r"^x axis points: value 101 is out of range \(allowed 1\.\.100\)$"):
         view.make_spec()
 
 
