@@ -113,8 +113,15 @@ class SolverProcesses:
         return RemoteRun(self, i, next(self._ids), scenario_json, push_interval_s, chunk_points)
 
     def shutdown(self) -> None:
+        """Stop the workers at once and wait for each executor's thread. A thread left running
+        (``wait=False``) closes its wake-up pipe while the interpreter's exit hook for executors
+        writes to it (concurrent.futures, Python 3.11): an OSError traceback in the server's log
+        at some `docker stop`s. The workers are terminated first, so no run under way (a nonlinear
+        window can take seconds) holds the stop up."""
         for w in self._workers:
-            w.shutdown(wait=False, cancel_futures=True)
+            for process in list((getattr(w, "_processes", None) or {}).values()):
+                process.terminate()
+            w.shutdown(wait=True, cancel_futures=True)
 
 
 class RemoteRun:

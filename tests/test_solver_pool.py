@@ -104,3 +104,19 @@ def test_runs_go_to_the_worker_once_it_is_warm(pool, monkeypatch):
         np.testing.assert_array_equal(getattr(remote, name), getattr(s.result, name), err_msg=name)
     monkeypatch.setattr(pool, "_warm", [asyncio.Future(loop=asyncio.new_event_loop())])
     assert app_state._remote_run(s.current_scenario()) is None
+
+
+def test_shutdown_stops_a_busy_worker_and_leaves_no_executor_thread_behind():
+    """The server's exit (``docker stop``) must not leave an executor's thread running into the
+    interpreter's exit hook, which then writes to the pipe that thread closes (a traceback in the
+    log): shutdown ends the workers, even one in the middle of a task, and joins those threads."""
+    p = solver_pool.SolverProcesses(1)
+    busy = p._workers[0].submit(time.sleep, 120)  # queued behind the warm-up: a long task under way
+    deadline = time.monotonic() + 120
+    while not busy.running():
+        assert time.monotonic() < deadline, "the worker did not start its task"
+        time.sleep(0.05)
+    processes, thread = list(p._workers[0]._processes.values()), p._workers[0]._executor_manager_thread
+    assert processes and thread.is_alive()
+    p.shutdown()
+    assert not any(proc.is_alive() for proc in processes) and not thread.is_alive()
