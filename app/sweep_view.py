@@ -316,8 +316,9 @@ class SweepView(pn.viewable.Viewer):
         """The validated SweepSpec for the current widgets and base scenario (raises ScenarioError)."""
         if self.x_axis.value == self.y_axis.value:
             raise ScenarioError([("axes", "choose two different axes")])
-        if self.margin_error():
-            raise ScenarioError([("margin", self.margin_error())])
+        margin_error = self.margin_error()
+        if margin_error:
+            raise ScenarioError([("margin", margin_error)])
         for name, box in (("x", self.x_n), ("y", self.y_n)):
             if box.value is not None and not 1 <= box.value <= self.count_max:
                 raise ScenarioError([(f"{name} axis points", f"value {box.value} is out of range "
@@ -498,8 +499,9 @@ class SweepView(pn.viewable.Viewer):
         status line) when there is none."""
         spec = self.spec
         level = self.level
-        if self.margin_error():
-            self.status.object = html.escape(self.margin_error())
+        margin_error = self.margin_error()
+        if margin_error:
+            self.status.object = html.escape(margin_error)
             return False
         if spec is None or self.running:
             self.status.object = "Run a sweep first; then **Zoom to the boundary** narrows it to the contour."

@@ -142,8 +142,8 @@ def _is_number(v) -> bool:
 
 def _allowed(spec: Field) -> str:
     """The "(allowed ...)" clause of a message about ``spec``'s value; empty for a field without a range."""
-    unit = f" {spec.unit}" if spec.unit else ""
-    return f" (allowed {_fmt_range(spec)}{unit})" if _fmt_range(spec) else ""
+    allowed, unit = _fmt_range(spec), f" {spec.unit}" if spec.unit else ""
+    return f" (allowed {allowed}{unit})" if allowed else ""
 
 
 def _check_number(path: str, v, spec: Field, errors, integer=False):
